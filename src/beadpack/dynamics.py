@@ -6,10 +6,13 @@ x(n+1) = (x(n) + dt v(n+½)) · L(n+1)/L(n).  Velocities are *fluctuating*
 velocities, relative to the affine flow of the cell (eq. 8); the grains are
 carried affinely when the cell deforms.
 
-Per step, two race-free parallel kernels: the pair kernel
-(:func:`beadpack.contact.pair_forces`) writes one row per pair, then the
-particle kernel gathers those rows through a CSR incidence list and
-integrates that grain.  Results are deterministic for a given thread count.
+Per step, two race-free parallel kernels.  The pair kernel
+(:func:`beadpack.contact.pair_forces_accumulate`) cuts the pair list into one
+fixed chunk per thread; each chunk sums its pairs' forces into its own
+per-grain block, so no two threads write the same memory (no atomics).  The
+particle kernel then gathers each grain's force from those blocks, in chunk
+order, and integrates that grain.  Results are bit-for-bit deterministic for
+a given thread count (the chunk count is the thread count at construction).
 
 Damping: the contact law's normal viscous damping (fraction ζ of critical, the
 paper-faithful dissipation) and, optionally, Cundall's local non-viscous
@@ -33,10 +36,18 @@ import numba as nb
 import numpy as np
 
 from .cell import CellControl
-from .contact import NCOL, hertz_overlap_from_force, hertz_stiffness, mu_code, pair_forces
+from .contact import (
+    NCOL,
+    chunk_bounds,
+    hertz_overlap_from_force,
+    hertz_stiffness,
+    mu_code,
+    pair_forces,
+    pair_forces_accumulate,
+)
 from .equilibrium import EquilibriumCriteria, EquilibriumReport, equilibrium_report
 from .errors import NumericalBlowUp, ParameterError, check_range
-from .neighbours import build_pairs, incidence_csr, remap_history
+from .neighbours import build_pairs, remap_history
 from .state import Packing
 
 DEFAULT_DT_FRACTION = 0.04
@@ -46,113 +57,107 @@ DEFAULT_MAX_OVERLAP = 0.25
 
 @nb.njit(cache=True, parallel=True, fastmath=True)
 def integrate_particles(
-    pos,
-    vel,
-    omega,
-    force,
-    torque,
-    mass,
-    inertia,
-    ptr,
-    idx,
-    side,
-    out,
-    L_old,
-    L_new,
-    dt,
-    cundall,
-    ref_pos,
-    ref_L,
-    disp2,
-    kin,
-):
-    """Gather pair rows per grain (CSR), then kick and drift that grain."""
+    pos, vel, omega, force, torque, mass, inertia, acc, pbounds, L_old, L_new, dt, cundall, ref_pos, ref_L,
+    kin, disp_max,
+):  # fmt: skip
+    """Sum each grain's force over the pair chunks, then kick and drift that grain.
+
+    ``acc`` holds one (n, 6) block per pair chunk (see
+    :func:`beadpack.contact.pair_forces_accumulate`).  Grains are cut into the
+    fixed chunks ``pbounds``; chunk ``c`` leaves its part of the kinetic
+    stress ``Σ m v_α²`` in ``kin[c]`` and its largest squared non-affine
+    displacement since the list was built in ``disp_max[c]``.
+    """
     n = pos.shape[0]
+    nacc = acc.shape[0] // n
     l0, l1, l2 = L_new[0], L_new[1], L_new[2]
     il0, il1, il2 = 1.0 / l0, 1.0 / l1, 1.0 / l2
     s0, s1, s2 = l0 / L_old[0], l1 / L_old[1], l2 / L_old[2]
     ir0, ir1, ir2 = 1.0 / ref_L[0], 1.0 / ref_L[1], 1.0 / ref_L[2]
-    for p in nb.prange(n):
-        fx = 0.0
-        fy = 0.0
-        fz = 0.0
-        tx = 0.0
-        ty = 0.0
-        tz = 0.0
-        for a in range(ptr[p], ptr[p + 1]):
-            k = idx[a]
-            if side[a] == 0:
-                fx -= out[k, 0]
-                fy -= out[k, 1]
-                fz -= out[k, 2]
-                tx += out[k, 3]
-                ty += out[k, 4]
-                tz += out[k, 5]
-            else:
-                fx += out[k, 0]
-                fy += out[k, 1]
-                fz += out[k, 2]
-                tx += out[k, 6]
-                ty += out[k, 7]
-                tz += out[k, 8]
-        force[p, 0] = fx
-        force[p, 1] = fy
-        force[p, 2] = fz
-        torque[p, 0] = tx
-        torque[p, 1] = ty
-        torque[p, 2] = tz
-        vx = vel[p, 0]
-        vy = vel[p, 1]
-        vz = vel[p, 2]
-        wx = omega[p, 0]
-        wy = omega[p, 1]
-        wz = omega[p, 2]
-        if cundall > 0.0:
-            fx -= cundall * abs(fx) * np.sign(vx)
-            fy -= cundall * abs(fy) * np.sign(vy)
-            fz -= cundall * abs(fz) * np.sign(vz)
-            tx -= cundall * abs(tx) * np.sign(wx)
-            ty -= cundall * abs(ty) * np.sign(wy)
-            tz -= cundall * abs(tz) * np.sign(wz)
-        im = dt / mass[p]
-        ii = dt / inertia[p]
-        vx += fx * im
-        vy += fy * im
-        vz += fz * im
-        vel[p, 0] = vx
-        vel[p, 1] = vy
-        vel[p, 2] = vz
-        omega[p, 0] = wx + tx * ii
-        omega[p, 1] = wy + ty * ii
-        omega[p, 2] = wz + tz * ii
-        kin[p, 0] = mass[p] * vx * vx
-        kin[p, 1] = mass[p] * vy * vy
-        kin[p, 2] = mass[p] * vz * vz
-        # drift, affine rescaling with the cell, wrap into [0, L)
-        x = (pos[p, 0] + dt * vx) * s0
-        y = (pos[p, 1] + dt * vy) * s1
-        z = (pos[p, 2] + dt * vz) * s2
-        x -= l0 * math.floor(x * il0)
-        y -= l1 * math.floor(y * il1)
-        z -= l2 * math.floor(z * il2)
-        if x >= l0:
-            x = 0.0
-        if y >= l1:
-            y = 0.0
-        if z >= l2:
-            z = 0.0
-        pos[p, 0] = x
-        pos[p, 1] = y
-        pos[p, 2] = z
-        # non-affine displacement since the list was built (minimum image, reduced units)
-        dx = x * il0 - ref_pos[p, 0] * ir0
-        dy = y * il1 - ref_pos[p, 1] * ir1
-        dz = z * il2 - ref_pos[p, 2] * ir2
-        dx = (dx - np.rint(dx)) * l0
-        dy = (dy - np.rint(dy)) * l1
-        dz = (dz - np.rint(dz)) * l2
-        d2 = dx * dx + dy * dy + dz * dz
-        disp2[p] = d2
+    for c in nb.prange(pbounds.shape[0] - 1):
+        k0 = 0.0
+        k1 = 0.0
+        k2 = 0.0
+        dmax = 0.0
+        for p in range(pbounds[c], pbounds[c + 1]):
+            fx = acc[p, 0]
+            fy = acc[p, 1]
+            fz = acc[p, 2]
+            tx = acc[p, 3]
+            ty = acc[p, 4]
+            tz = acc[p, 5]
+            for b in range(1, nacc):
+                q = b * n + p
+                fx += acc[q, 0]
+                fy += acc[q, 1]
+                fz += acc[q, 2]
+                tx += acc[q, 3]
+                ty += acc[q, 4]
+                tz += acc[q, 5]
+            force[p, 0] = fx
+            force[p, 1] = fy
+            force[p, 2] = fz
+            torque[p, 0] = tx
+            torque[p, 1] = ty
+            torque[p, 2] = tz
+            vx = vel[p, 0]
+            vy = vel[p, 1]
+            vz = vel[p, 2]
+            wx = omega[p, 0]
+            wy = omega[p, 1]
+            wz = omega[p, 2]
+            if cundall > 0.0:
+                fx -= cundall * abs(fx) * np.sign(vx)
+                fy -= cundall * abs(fy) * np.sign(vy)
+                fz -= cundall * abs(fz) * np.sign(vz)
+                tx -= cundall * abs(tx) * np.sign(wx)
+                ty -= cundall * abs(ty) * np.sign(wy)
+                tz -= cundall * abs(tz) * np.sign(wz)
+            mp = mass[p]
+            im = dt / mp
+            ii = dt / inertia[p]
+            vx += fx * im
+            vy += fy * im
+            vz += fz * im
+            vel[p, 0] = vx
+            vel[p, 1] = vy
+            vel[p, 2] = vz
+            omega[p, 0] = wx + tx * ii
+            omega[p, 1] = wy + ty * ii
+            omega[p, 2] = wz + tz * ii
+            k0 += mp * vx * vx
+            k1 += mp * vy * vy
+            k2 += mp * vz * vz
+            # drift, affine rescaling with the cell, wrap into [0, L)
+            x = (pos[p, 0] + dt * vx) * s0
+            y = (pos[p, 1] + dt * vy) * s1
+            z = (pos[p, 2] + dt * vz) * s2
+            x -= l0 * math.floor(x * il0)
+            y -= l1 * math.floor(y * il1)
+            z -= l2 * math.floor(z * il2)
+            if x >= l0:
+                x = 0.0
+            if y >= l1:
+                y = 0.0
+            if z >= l2:
+                z = 0.0
+            pos[p, 0] = x
+            pos[p, 1] = y
+            pos[p, 2] = z
+            # non-affine displacement since the list was built (minimum image, reduced units)
+            dx = x * il0 - ref_pos[p, 0] * ir0
+            dy = y * il1 - ref_pos[p, 1] * ir1
+            dz = z * il2 - ref_pos[p, 2] * ir2
+            dx = (dx - np.rint(dx)) * l0
+            dy = (dy - np.rint(dy)) * l1
+            dz = (dz - np.rint(dz)) * l2
+            d2 = dx * dx + dy * dy + dz * dz
+            if d2 > dmax:
+                dmax = d2
+        kin[c, 0] = k0
+        kin[c, 1] = k1
+        kin[c, 2] = k2
+        disp_max[c] = dmax
 
 
 @nb.njit(cache=True)
@@ -182,41 +187,36 @@ def update_cell(
 
 @nb.njit(cache=True)
 def advance_steps(
-    nsteps, pos, vel, omega, radius, mass, inertia, L, L_dot, pair_i, pair_j, active, tang, h_prev, out,
-    force, torque, ptr, idx, side, nbr_pos, nbr_L, disp2, kin, modes, target, srate, cell_mass, omega_c,
+    nsteps, pos, vel, omega, radius, mass, inertia, L, L_dot, pair_i, pair_j, active, tang, h_prev, bounds, acc,
+    vir, h_max, force, torque, pbounds, nbr_pos, nbr_L, kin, disp_max, modes, target, srate, cell_mass, omega_c,
     cell_damping, rate_cap, e_tilde, alpha_t, mu, zeta, dt, cundall, rmax, skin, t_now,
 ):  # fmt: skip
     """Up to ``nsteps`` leapfrog steps without returning to Python.
 
     Stops after the step at which the Verlet list may miss a pair (the caller
     rebuilds it).  ``L`` is updated in place.  Returns (steps done, new time).
+    Chunked partial sums (virial, kinetic stress) are added in chunk order.
     """
     rate = np.empty(3)
     virial = np.empty(3)
     ksum = np.empty(3)
     done = 0
-    m = out.shape[0]
-    n = pos.shape[0]
     for _ in range(nsteps):
         for a in range(3):
             rate[a] = -L_dot[a] / L[a]
-        pair_forces(pos, vel, omega, radius, mass, L, rate, pair_i, pair_j, active, tang, h_prev, out,
-                    e_tilde, alpha_t, mu, zeta, dt, True)  # fmt: skip
+        pair_forces_accumulate(pos, vel, omega, radius, mass, L, rate, pair_i, pair_j, active, tang, h_prev,
+                               bounds, acc, vir, h_max, e_tilde, alpha_t, mu, zeta, dt)  # fmt: skip
         for a in range(3):
             virial[a] = 0.0
             ksum[a] = 0.0
-        for k in range(m):
-            virial[0] += out[k, 12]
-            virial[1] += out[k, 13]
-            virial[2] += out[k, 14]
-        for q in range(n):
-            ksum[0] += kin[q, 0]
-            ksum[1] += kin[q, 1]
-            ksum[2] += kin[q, 2]
+            for c in range(vir.shape[0]):
+                virial[a] += vir[c, a]
+            for c in range(kin.shape[0]):
+                ksum[a] += kin[c, a]
         L_new = update_cell(L, L_dot, virial, ksum, modes, target, srate, cell_mass, omega_c,
                             cell_damping, rate_cap, dt)  # fmt: skip
-        integrate_particles(pos, vel, omega, force, torque, mass, inertia, ptr, idx, side, out, L, L_new, dt,
-                            cundall, nbr_pos, nbr_L, disp2, kin)  # fmt: skip
+        integrate_particles(pos, vel, omega, force, torque, mass, inertia, acc, pbounds, L, L_new, dt, cundall,
+                            nbr_pos, nbr_L, kin, disp_max)  # fmt: skip
         strain = 0.0
         for a in range(3):
             L[a] = L_new[a]
@@ -226,9 +226,9 @@ def advance_steps(
         t_now += dt
         done += 1
         dmax = 0.0
-        for q in range(n):
-            if disp2[q] > dmax:
-                dmax = disp2[q]
+        for c in range(disp_max.shape[0]):
+            if disp_max[c] > dmax:
+                dmax = disp_max[c]
         if 2.0 * math.sqrt(dmax) + 2.0 * strain * (2.0 * rmax + skin) > skin:
             break
     return done, t_now
@@ -301,6 +301,11 @@ class Simulation:
             skin = packing.skin if packing.skin > 0 else 0.1 * a
         check_range("skin", skin, 0.0, math.inf, low_open=True)
         self.skin = float(skin)
+        # the pair kernel's minimum image assumes positions inside the cell
+        outside = (packing.pos < 0.0) | (packing.pos >= packing.L)
+        if outside.any():
+            packing.pos[:] = np.mod(packing.pos, packing.L)
+            packing.pos[packing.pos >= packing.L] = 0.0
         self._mass = np.ascontiguousarray(packing.mass)
         self._inertia = np.ascontiguousarray(packing.inertia)
         self._grain_mass = float(self._mass.mean())
@@ -308,7 +313,13 @@ class Simulation:
         self._mu = mu_code(packing.law.mu)
         self._modes = self.control.mode_codes
         n = packing.n
-        self._disp2 = np.zeros(n)
+        # one chunk per thread, fixed for the life of the simulation (reproducibility)
+        self.nchunk = max(int(nb.get_num_threads()), 1)
+        self._pbounds = chunk_bounds(n, self.nchunk)
+        self._disp_max = np.zeros(self.nchunk)
+        self._vir = np.zeros((self.nchunk, 3))
+        self._h_max = np.zeros(self.nchunk)
+        self._acc = np.zeros((self.nchunk * n, 6))
         self._omega_c = np.zeros(3)
         self.rebuilds = 0
         # restrict forces to a given contact set (i, j): no new contact can form
@@ -324,13 +335,13 @@ class Simulation:
                 or self._allowed is not None):  # fmt: skip
             self._rebuild(first=packing.nbr_pos is None)
         else:
-            self._csr()
-            self._out = np.zeros((packing.pair_i.shape[0], NCOL))
+            self._pair_setup()
         self.check_every = int(check_every)
         if self.check_every < 1:
             raise ParameterError(f"check_every = {check_every} must be >= 1")
         # the kinetic stress of the last half step, as the particle kernel leaves it
-        self._kin = self._mass[:, None] * packing.vel * packing.vel
+        self._kin = np.zeros((self.nchunk, 3))
+        self._kin[0] = np.einsum("i,ia->a", self._mass, packing.vel * packing.vel)
         if packing.dt <= 0 or dt is not None:
             packing.dt = self.time_step()
         key = repr(sorted(self.control.to_dict().items()))
@@ -340,9 +351,9 @@ class Simulation:
         self._load_cell_params()
 
     # ------------------------------------------------------------ neighbours
-    def _csr(self) -> None:
+    def _pair_setup(self) -> None:
         p = self.p
-        self._ptr, self._idx, self._side = incidence_csr(p.pair_i, p.pair_j, p.n)
+        self._bounds = chunk_bounds(p.pair_i.shape[0], self.nchunk)
         if self._allowed is None:
             self._active = np.ones(p.pair_i.shape[0], np.int8)
         else:
@@ -365,8 +376,7 @@ class Simulation:
         p.nbr_pos = p.pos.copy()
         p.nbr_L = p.L.copy()
         p.skin = self.skin
-        self._csr()
-        self._out = np.zeros((ni.shape[0], NCOL))
+        self._pair_setup()
         if not first:
             self.rebuilds += 1
 
@@ -441,8 +451,8 @@ class Simulation:
         c = self.control
         done, p.time = advance_steps(
             int(nsteps), p.pos, p.vel, p.omega, p.radius, self._mass, self._inertia, p.L, p.L_dot,
-            p.pair_i, p.pair_j, self._active, p.tangential, p.h_prev, self._out, p.force,
-            p.torque, self._ptr, self._idx, self._side, p.nbr_pos, p.nbr_L, self._disp2, self._kin, self._modes,
+            p.pair_i, p.pair_j, self._active, p.tangential, p.h_prev, self._bounds, self._acc, self._vir,
+            self._h_max, p.force, p.torque, self._pbounds, p.nbr_pos, p.nbr_L, self._kin, self._disp_max, self._modes,
             c.stress, c.strain_rate, self._cell_mass, self._omega_c, float(c.cell_damping), self._rate_cap,
             p.material.E_tilde, p.material.alpha_T, self._mu, float(p.law.zeta), float(p.dt), self.cundall,
             self._rmax, self.skin, float(p.time),
@@ -458,9 +468,9 @@ class Simulation:
                 f"non-finite state at step {p.step} (grains {bad[:10].tolist()}); dt = {p.dt:.3e} s. "
                 "Try a smaller dt_fraction or a lower inertia number."
             )
-        hmax = float(self._out[:, 11].max()) if self._out.shape[0] else 0.0
+        hmax = float(self._h_max.max())
         if hmax > self.max_overlap * p.diameter:
-            k = int(np.argmax(self._out[:, 11]))
+            k = int(np.argmax(self.pair_table()[:, 11]))
             raise NumericalBlowUp(
                 f"overlap h/a = {hmax / p.diameter:.3g} between grains {int(p.pair_i[k])} and {int(p.pair_j[k])} "
                 f"at step {p.step} exceeds max_overlap = {self.max_overlap:g}; dt = {p.dt:.3e} s. "
@@ -541,6 +551,23 @@ class Simulation:
                 return RunReport(steps, _time.perf_counter() - t0, True, rep, imax, self.rebuilds - r0)
         return RunReport(steps, _time.perf_counter() - t0, False, rep, imax, self.rebuilds - r0)
 
+    # ------------------------------------------------------------ pair data
+    def pair_table(self) -> np.ndarray:
+        """Per-pair forces at the current positions, history untouched (columns: :func:`pair_forces`)."""
+        p = self.p
+        out = np.zeros((p.pair_i.shape[0], NCOL))
+        pair_forces(
+            p.pos, p.vel, p.omega, p.radius, self._mass, p.L, -p.L_dot / p.L, p.pair_i, p.pair_j, self._active,
+            p.tangential.copy(), p.h_prev.copy(), out, p.material.E_tilde, p.material.alpha_T, self._mu,
+            float(p.law.zeta), p.dt, False,
+        )  # fmt: skip
+        return out
+
+    def step_stress(self) -> np.ndarray:
+        """Diagonal stress the cell control acted on in the last step: every contact force
+        (viscous part included) and the kinetic term, eq. (1)."""
+        return (self._vir.sum(axis=0) + self._kin.sum(axis=0)) / self.p.volume
+
     # ------------------------------------------------------------- energies
     def energies(self) -> dict:
         """Kinetic (translation, rotation), Hertz and tangential elastic energies (J).
@@ -552,13 +579,7 @@ class Simulation:
         p = self.p
         m = self._mass
         # forces at the current positions without touching the history
-        out = np.zeros_like(self._out)
-        rate = -p.L_dot / p.L
-        pair_forces(
-            p.pos, p.vel, p.omega, p.radius, m, p.L, rate, p.pair_i, p.pair_j, self._active,
-            p.tangential.copy(), p.h_prev.copy(), out, p.material.E_tilde, p.material.alpha_T, self._mu,
-            float(p.law.zeta), p.dt, False,
-        )  # fmt: skip
+        out = self.pair_table()
         f = np.zeros((p.n, 3))
         tq = np.zeros((p.n, 3))
         np.add.at(f, p.pair_j, out[:, 0:3])

@@ -234,12 +234,7 @@ class _Run:
     def total_stress(self) -> np.ndarray:
         """Diagonal of the stress the cell control acts on: all contact forces (viscous part
         included) and the kinetic term, as left by the last step."""
-        sim = self.sim
-        out = getattr(sim, "_out", None)
-        kin = getattr(sim, "_kin", None)
-        if out is None or kin is None:  # pragma: no cover - engine without these buffers
-            return np.diag(self.p.stress())
-        return (out[:, 12:15].sum(axis=0) + kin.sum(axis=0)) / self.p.volume
+        return self.sim.step_stress()
 
     def elastic_stress(self) -> np.ndarray:
         """Diagonal of eq. (1) with the elastic contact forces (plus the kinetic term).
@@ -258,11 +253,10 @@ class _Run:
 
     def count_new_contacts(self) -> int:
         """Pairs carrying a force in the last step that are not in the allowed set (must stay 0)."""
-        out = getattr(self.sim, "_out", None)
-        if self.allowed is None or out is None:
+        if self.allowed is None:
             return 0
         p = self.p
-        loaded = out[:, 10] > 0.0
+        loaded = self.sim.pair_table()[:, 10] > 0.0
         keys = p.pair_i[loaded].astype(np.int64) * p.n + p.pair_j[loaded]
         return int((~np.isin(keys, self.allowed)).sum())
 
