@@ -47,7 +47,7 @@ from .contact import (
 )
 from .equilibrium import EquilibriumCriteria, EquilibriumReport, equilibrium_report
 from .errors import NumericalBlowUp, ParameterError, check_range
-from .neighbours import build_pairs, remap_history
+from .neighbours import build_pairs, remap_history, traversal_order
 from .state import Packing
 
 DEFAULT_DT_FRACTION = 0.04
@@ -372,7 +372,8 @@ class Simulation:
             t, h = remap_history(p.pair_i, p.pair_j, p.tangential, p.h_prev, ni, nj, p.n)
         else:
             t, h = np.zeros((ni.shape[0], 3)), np.zeros(ni.shape[0])
-        p.pair_i, p.pair_j, p.tangential, p.h_prev = ni, nj, t, h
+        o = traversal_order(h, self.nchunk)
+        p.pair_i, p.pair_j, p.tangential, p.h_prev = ni[o], nj[o], t[o], h[o]
         p.nbr_pos = p.pos.copy()
         p.nbr_L = p.L.copy()
         p.skin = self.skin

@@ -163,7 +163,9 @@ class Packing:
             b = np.zeros((0, 3))
             d = np.zeros(0)
             h = np.zeros(0)
-        keep = h > 0.0
+        # in (i, j) order, whatever the order of the pair list (traversal order in the time loop)
+        keep = np.flatnonzero(h > 0.0)
+        keep = keep[np.argsort(i[keep] * self.n + j[keep], kind="stable")]
         i, j, b, d, h = i[keep], j[keep], b[keep], d[keep], h[keep]
         ri, rj = self.radius[i], self.radius[j]
         rstar = ri * rj / (ri + rj)

@@ -49,7 +49,10 @@ def strain_step_response(
     q.L_dot[:] = 0.0
     c = q.contacts()
     s0 = q.stress(kinetic=False)
-    crit = EquilibriumCriteria(force_tol=force_tol, torque_tol=force_tol, stress_tol=1.0, kinetic_tol=1e-12)
+    # The force tolerance decides the accuracy of the stress.  The kinetic one is 100 times below
+    # the engine's default but not lower: a 2-contact grain can keep a free, undamped swing (the
+    # floppy mode that the stiffness matrix removes), which carries no force.
+    crit = EquilibriumCriteria(force_tol=force_tol, torque_tol=force_tol, stress_tol=1.0, kinetic_tol=1e-10)
     ctl = CellControl(("strain_rate",) * 3, np.zeros(3), np.zeros(3), 1.0)
     dt = q.dt
     sim = Simulation(q, ctl, cundall=cundall, criteria=crit, only_contacts=(c.i, c.j), dt=dt)
