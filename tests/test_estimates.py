@@ -78,15 +78,26 @@ def test_voigt_reuss_averages_of_isotropic_tensor():
 
 def test_lrj_closed_form():
     aT = GLASS.alpha_T
-    # hand evaluation of eq. (E1) at z* = 6, Δz*² = 0
+    # hand evaluation of eq. (E1) at z* = 6, Δz*² = 0, as printed and in the consistent form
     rho = (11 / 12 - 6 / 8) * (1 / 6 - 1 / 36)
-    xi5 = -3 * (11 / 13 - 18 / 26) * (1 - 24 / 78)
-    fac = 1 - 2 * rho + 2 * xi5
-    b = 1 - 2 * (rho + rho * fac)
-    g = 0.6 * (1 - aT) * b + 1.5 * aT * (b + 1.2 * (xi5 + xi5 * fac))
-    B, G = est.lrj(6.0, 0.0, 1.0, aT)
-    assert (B, G) == pytest.approx((b, g), rel=1e-12)
-    assert (B, G) == pytest.approx((0.939137, 0.636861), abs=2e-6)
+    for form, second in (("printed", 1 - 24 / 78), ("consistent", (1 - 24 / 78) / 6)):
+        xi5 = -3 * (11 / 13 - 18 / 26) * second
+        fac = 1 - 2 * rho + 2 * xi5
+        b = 1 - 2 * (rho + rho * fac)
+        g = 0.6 * (1 - aT) * b + 1.5 * aT * (b + 1.2 * (xi5 + xi5 * fac))
+        B, G = est.lrj(6.0, 0.0, 1.0, aT, form=form)
+        assert (B, G) == pytest.approx((b, g), rel=1e-12)
+    assert est.lrj(6.0, 0.0, 1.0, aT, form="printed") == pytest.approx((0.939137, 0.636861), abs=2e-6)
+    assert est.lrj(6.0, 0.0, 1.0, aT) == est.lrj(6.0, 0.0, 1.0, aT, form="consistent")
+    # the consistent form keeps 1 - 2ρ + 2ξ5 > 0 over the paper's states; the printed one does not at z* = 4.5
+    z, dz2 = 4.5, 0.075 * 4.5**2
+    r = (11 / 12 - z / 8) * (1 / z - 1 / z**2) + dz2 / (8 * z * z)
+    for form, sign in (("consistent", 1), ("printed", -1)):
+        second = (1 - 24 / (13 * z)) / (z if form == "consistent" else 1)
+        x = -3 * (11 / 13 - 3 * z / 26) * second - 261 * dz2 / (676 * z * z)
+        assert sign * (1 - 2 * r + 2 * x) > 0
+    with pytest.raises(ParameterError, match="form"):
+        est.lrj(6.0, 0.0, 1.0, aT, form="other")
     # at z* = 22/3 with no spread ξ5 = 0: the LRJ G/B ratio is the effective-medium one (6 + 9α_T)/10
     B, G = est.lrj(22 / 3, 0.0, 1.0, aT)
     assert G / B == pytest.approx((6 + 9 * aT) / 10, rel=1e-12)

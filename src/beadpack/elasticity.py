@@ -874,6 +874,8 @@ class ModuliResult:
             "B_reuss_paper": e["B_reuss_paper"],
             "B_lrj": e["B_lrj"],
             "G_lrj": e["G_lrj"],
+            "B_lrj_printed": e["B_lrj_printed"],
+            "G_lrj_printed": e["G_lrj_printed"],
             "g_a": self.g_a,
             "Delta2_iso": self.Delta2_iso,
             "Delta2_dev": self.Delta2_dev,
@@ -1079,7 +1081,8 @@ def moduli(
       G^e Z(1/3) (eq. 26); ``B_reuss`` (eq. 27 from exact sums, lower bound);
       ``B_reuss_paper`` (eq. 27 with the printed Z̃(5/3) of eq. 18);
       ``B_voigt_spin``, ``G_voigt_spin`` (optimal uniform spin, D7–D8);
-      ``B_lrj``, ``G_lrj`` (App. E, eq. E1); ``g_a`` (eq. 29); ``z``, ``z_star``,
+      ``B_lrj``, ``G_lrj`` (App. E, eq. E1; ``*_printed``: the formula as printed, see
+      :func:`beadpack.estimates.lrj`); ``g_a`` (eq. 29); ``z``, ``z_star``,
       ``x0``, ``Z_1_3``, ``Z_tilde_5_3``.
     * ``Delta2_iso``, ``Delta2_dev`` (eq. 28, ũ in units of a²; deviatoric: mean
       over the three (q,−q,0) stress increments), ``Delta2_shear`` (pure shear stresses).

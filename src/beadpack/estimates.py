@@ -120,18 +120,39 @@ def mean_normal_stiffness(
     )
 
 
-def lrj(z_star: float, dz2_star: float, B_voigt: float, alpha_T: float) -> tuple[float, float]:
+#: forms of ξ5 in eq. (E1): "printed" is the paper's text; "consistent" (default) has one more
+#: factor 1/z* (see :func:`lrj`)
+LRJ_FORMS = ("consistent", "printed")
+
+
+def lrj(
+    z_star: float, dz2_star: float, B_voigt: float, alpha_T: float, form: str = "consistent"
+) -> tuple[float, float]:
     """La Ragione–Jenkins estimates (App. E, eq. E1), in the paper's form with the factor Z(1/3) in B^Voigt.
 
     ``z_star`` backbone coordination number, ``dz2_star`` the variance of the
     number of contacts of backbone grains, ``B_voigt`` = B^e Z(1/3),
     ``alpha_T`` = K_T/K_N.  Returns ``(B_lrj, G_lrj)``.
+
+    ``form``: our copy of the paper prints ξ5's second factor as (1 − 24/(13 z*)).
+    With it, 1 − 2ρ + 2ξ5 turns negative below z* ≈ 5 and G^LRJ falls 35 % below
+    the measured G of A states, against the paper's own reading of its Fig. 6
+    (A and B "accurately predicted", C and D over-estimated by 50–70 %).  The
+    ``"consistent"`` form, (1/z* − 24/(13 z*²)), is built like ρ's
+    (1/z* − 1/z*²), keeps both factors positive for the paper's states and
+    reproduces both statements (docs/analysis.md); it is the default.
+    ``"printed"`` gives the formula as printed.
     """
     check_range("z_star", z_star, 0.0, math.inf, low_open=True)
     check_range("dz2_star", dz2_star, 0.0, math.inf)
+    if form not in LRJ_FORMS:
+        raise ParameterError(f"form = {form!r} is not one of {', '.join(LRJ_FORMS)}")
     z, dz2 = z_star, dz2_star
     rho = (11.0 / 12.0 - z / 8.0) * (1.0 / z - 1.0 / z**2) + dz2 / (8.0 * z**2)
-    xi5 = -3.0 * (11.0 / 13.0 - 3.0 * z / 26.0) * (1.0 - 24.0 / (13.0 * z)) - 261.0 * dz2 / (676.0 * z**2)
+    second = 1.0 - 24.0 / (13.0 * z)
+    if form == "consistent":
+        second /= z
+    xi5 = -3.0 * (11.0 / 13.0 - 3.0 * z / 26.0) * second - 261.0 * dz2 / (676.0 * z**2)
     fac = 1.0 - 2.0 * rho + 2.0 * xi5
     rho_s = rho * fac
     xi5_s = xi5 * fac
@@ -371,6 +392,8 @@ class Estimates:
     B_reuss_paper: float
     B_lrj: float
     G_lrj: float
+    B_lrj_printed: float
+    G_lrj_printed: float
     C_voigt: np.ndarray
     C_voigt_spin: np.ndarray
     mean_K_N: float
@@ -435,10 +458,11 @@ def estimates(
         Ztp = st.Z_5_3 if frictionless else st.Z_tilde_5_3_paper
         B_reuss_paper = em["B_e"] / Ztp
         B_lrj, G_lrj = lrj(st.z_star, st.dz2_star, Bvi, aT)
+        B_lrj_printed, G_lrj_printed = lrj(st.z_star, st.dz2_star, Bvi, aT, form="printed")
         knf = mean_normal_stiffness(st.z, st.phi, P, st.Z_1_3, st.diameter, mat)
     else:
         em = {"B_e": math.nan, "G_e": math.nan, "nu_e": math.nan, "nu_e_consistent": math.nan}
-        Bvi = Gvi = B_reuss_paper = B_lrj = G_lrj = knf = math.nan
+        Bvi = Gvi = B_reuss_paper = B_lrj = G_lrj = B_lrj_printed = G_lrj_printed = knf = math.nan
         Zt = math.nan
     vol = packing.volume
     Cv = affine_stiffness(c, vol, KN, KT)
@@ -461,6 +485,8 @@ def estimates(
         B_reuss_paper=B_reuss_paper,
         B_lrj=B_lrj,
         G_lrj=G_lrj,
+        B_lrj_printed=B_lrj_printed,
+        G_lrj_printed=G_lrj_printed,
         C_voigt=Cv,
         C_voigt_spin=Cs,
         mean_K_N=float(KN.mean()) if KN.size else math.nan,
