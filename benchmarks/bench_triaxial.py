@@ -9,6 +9,9 @@ States (cached under ``benchmarks/.cache/triaxial/``):
 * D: ``prepare("D", pressure=10e3)`` (gas compressed with μ = 0.3; 10 kPa rather than the recipe's 1 kPa, to
   keep it affordable), then compressed to 100 kPa.
 
+Every state ends with ``protocols.release_sliding``, as ``prepare`` and ``compress_to`` do: Cundall damping
+leaves contacts exactly at the Coulomb limit, which would slide at the first strain increment.
+
 Checks, each printed with its numbers:
 
 1. initial slopes of q and ε_v against E*, ν* of the stiffness matrix (A and C at 10 and 100 kPa);
@@ -99,6 +102,15 @@ def _recipes(n: int, seed: int) -> list[tuple[str, object, list]]:
     return items
 
 
+def _pressure_of(name: str) -> float:
+    """Preparation pressure of a state of :func:`_recipes` (Pa)."""
+    if name in ("A_10k", "C_10k", "D_10k"):
+        return 10e3
+    if name in ("A_100k", "D_100k"):
+        return 100e3
+    return next(P for P in C_LEVELS if f"C_{_label(P)}" == name)
+
+
 def _label(P: float) -> str:
     return f"{P / 1e3:.4g}k".replace(".", "p")
 
@@ -107,11 +119,20 @@ def build_states(n: int, seed: int, budget: float, t_start: float, chunk: int = 
     """Build the missing states, checkpointing every ``chunk`` steps; False if the budget ran out first."""
     from beadpack.analysis import analyse
     from beadpack.io import load_packing, save_packing
-    from beadpack.protocols import FAST_CUNDALL, equilibrate
+    from beadpack.protocols import FAST_CUNDALL, equilibrate, release_sliding
 
     for name, source, stages in _recipes(n, seed):
         path = _state_path(n, name)
         if path.exists():
+            p = load_packing(path)
+            if not p.meta.get("sliding_released"):
+                # states cached before every preparation ended with release_sliding
+                t0 = time.perf_counter()
+                release_sliding(p, _pressure_of(name), seed=seed)
+                p.meta["sliding_released"] = True
+                save_packing(p, path, extra={"benchmark": "bench_triaxial", "name": name})
+                print(f"state {name}: contacts at the Coulomb limit released, {time.perf_counter() - t0:.1f} s",
+                      flush=True)  # fmt: skip
             continue
         part = path.with_suffix(".partial.h5")
         if part.exists():
@@ -137,6 +158,9 @@ def build_states(n: int, seed: int, budget: float, t_start: float, chunk: int = 
             p.meta["bench_seconds"] += time.perf_counter() - t0
             if done:
                 p.meta["bench_stage"] += 1
+        # as every preparation and compress_to level of beadpack.protocols ends
+        release_sliding(p, _pressure_of(name), seed=seed)
+        p.meta["sliding_released"] = True
         rec = analyse(p)
         path.parent.mkdir(parents=True, exist_ok=True)
         save_packing(p, path, extra={"benchmark": "bench_triaxial", "name": name})
