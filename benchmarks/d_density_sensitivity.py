@@ -1,0 +1,63 @@
+"""How the density of series D responds to the gas-compression knobs (issue 3, item 1).
+
+D is a granular gas compressed directly with μ = 0.3 (§III).  Each row changes one knob
+from the default recipe (gas inertia number 1e-2, initial Φ0 0.45, gas r.m.s. velocity
+0.1 √(a P0/ρ), normal damping ζ = 0.98 during assembly) and prints Φ, z, z*, x0 and x2
+after the full recipe (equilibration with Cundall damping, then release_sliding).
+
+    NUMBA_NUM_THREADS=1 python benchmarks/d_density_sensitivity.py [--n 1000] [--pressure 1e3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+
+from beadpack import protocols as pr
+from beadpack.analysis import analyse
+from beadpack.cell import CellControl
+from beadpack.contact import ContactLaw
+from beadpack.equilibrium import EquilibriumCriteria
+
+VARIANTS = [
+    {},
+    {"inertia": 1e-3},
+    {"inertia": 1e-1},
+    {"velocity": 3.0},
+    {"phi0": 0.30},
+    {"zeta": 0.05},
+]
+
+
+def run(n: int, pressure: float, seed: int, inertia=pr.GAS_INERTIA, velocity=0.1, phi0=0.45, zeta=0.98) -> dict:
+    t0 = time.perf_counter()
+    v = velocity * math.sqrt(1e-3 * 1e3 / 2500.0)
+    p = pr.granular_gas(n, phi0, seed=seed, law=ContactLaw(mu=0.3, zeta=zeta), velocity=v)
+    crit = EquilibriumCriteria()
+    loose = EquilibriumCriteria(*(100 * getattr(crit, k) for k in crit.__dataclass_fields__))
+    pr.equilibrate(p, CellControl.isotropic(pressure, inertia=inertia), name="gas", cundall=0.0,
+                   max_steps=3_000_000, criteria=loose)  # fmt: skip
+    p.law = ContactLaw(mu=0.3)
+    pr.equilibrate(p, CellControl.isotropic(pressure, inertia=pr.QUASISTATIC_INERTIA), name="equilibrate",
+                   cundall=pr.FAST_CUNDALL, max_steps=3_000_000)  # fmt: skip
+    pr.release_sliding(p, pressure, seed=seed)
+    r = analyse(p, series="D")
+    keys = ("phi", "z", "z_star", "x0", "x2")
+    return {"seconds": round(time.perf_counter() - t0, 1), **{k: round(r[k], 4) for k in keys}}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--n", type=int, default=1000)
+    ap.add_argument("--pressure", type=float, default=1e3)
+    ap.add_argument("--seed", type=int, default=1)
+    args = ap.parse_args()
+    for kw in VARIANTS:
+        row = {"change": kw or "default", **run(args.n, args.pressure, args.seed, **kw)}
+        print(json.dumps(row), flush=True)
+
+
+if __name__ == "__main__":
+    main()
