@@ -4,10 +4,12 @@ Builds (or loads from the cache) a dense n = 4000 frictional packing with
 Φ ≈ 0.64 and z ≥ 6 on the backbone (a frictionless compression to 2 MPa, far
 from jamming so it converges quickly, then μ = 0.3), exports it as a LAMMPS data
 file, and times the same number of steps of both engines on 1 and 2 cores, with
-the same time step and skin.  Prints µs per particle-step and the ratio
-beadpack / LAMMPS (below 1 means beadpack is faster).
+the same time step and skin, in interleaved rounds (beadpack then LAMMPS, on 1
+core and on 2).  Prints µs per particle-step (medians) and the ratio
+beadpack / LAMMPS as the median of the rounds' ratios (below 1 means beadpack is
+faster).
 
-    python benchmarks/bench_engine.py [--n 4000] [--steps 2000] [--repeats 3]
+    python benchmarks/bench_engine.py [--n 4000] [--steps 2000] [--repeats 5]
 """
 
 from __future__ import annotations
@@ -77,7 +79,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--n", type=int, default=4000)
     ap.add_argument("--steps", type=int, default=2000)
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=5, help="paired rounds (beadpack, then LAMMPS)")
     ap.add_argument("--rebuild", action="store_true", help="rebuild the cached packing")
     args = ap.parse_args()
 
@@ -93,37 +95,53 @@ def main() -> None:
     rec = analyse(p)
     print(f"state: n = {p.n}, phi = {rec['phi']:.4f}, z* (backbone) = {rec['z_star']:.3f}, x0 = {rec['x0']:.3f}")
 
-    ours = {k: time_beadpack(state, args.steps, k, args.repeats) for k in (1, 2)}
-    dt, skin = ours[1]["dt"], ours[1]["skin"]
-    print(f"dt = {dt:.3e} s, skin = {skin:.3e} m, Verlet pairs = {ours[1]['pairs']}, contacts = {ours[1]['contacts']}")
-
     import lammps_peer
 
     info = lammps_peer.find_lammps(install=os.geteuid() == 0 if hasattr(os, "geteuid") else False)
-    peer = None
     if info is None:
         print("LAMMPS with pair_style gran/hertz/history not found: skipping the peer (apt-get install lammps)")
-    else:
-        with tempfile.TemporaryDirectory() as tmp:
-            data = Path(tmp) / "state.data"
-            export_lammps_data(p, data)
-            peer = lammps_peer.time_lammps(
-                data, nprocs=(1, 2), repeats=args.repeats, nsteps=args.steps, dt=dt, skin=skin,
-                mu=p.law.mu, zeta=p.law.zeta, E=p.material.E, nu=p.material.nu, lammps=info,
-            )  # fmt: skip
+    # Paired, interleaved runs: this machine's speed drifts by ±15 % from minute to minute, so each
+    # round times beadpack and LAMMPS back to back, and the ratio is the median of the rounds' ratios.
+    ours: dict[int, list] = {1: [], 2: []}
+    peer: dict[int, list] = {1: [], 2: []}
+    meta = None
+    with tempfile.TemporaryDirectory() as tmp:
+        data = Path(tmp) / "state.data"
+        export_lammps_data(p, data)
+        for r in range(args.repeats):
+            for k in (1, 2):
+                d = time_beadpack(state, args.steps, k, 1)
+                meta = meta or d
+                ours[k].append(d["us_all"][0])
+                if info is not None:
+                    lm = lammps_peer.time_lammps(
+                        data, nprocs=(k,), repeats=1, nsteps=args.steps, dt=d["dt"], skin=d["skin"],
+                        mu=p.law.mu, zeta=p.law.zeta, E=p.material.E, nu=p.material.nu, lammps=info,
+                    )  # fmt: skip
+                    peer[k].append(lm[k]["us_all"][0])
+                print(f"round {r + 1}, {k} core(s): beadpack {ours[k][-1]:.3f}"
+                      + (f", LAMMPS {peer[k][-1]:.3f} us/particle-step" if peer[k] else ""), flush=True)  # fmt: skip
+    print(f"dt = {meta['dt']:.3e} s, skin = {meta['skin']:.3e} m, Verlet pairs = {meta['pairs']}, "
+          f"contacts = {meta['contacts']}")  # fmt: skip
+    if info is not None:
         print(f"LAMMPS {info.get('version')}: {info.get('binary')}")
 
     print()
-    print(f"{'cores':>5} {'beadpack us/particle-step':>27} {'LAMMPS us/particle-step':>25} {'ratio':>7}")
-    zc = 2 * ours[1]["contacts"] / p.n
-    result = {"n": p.n, "phi": rec["phi"], "z_star": rec["z_star"], "contacts_per_particle": zc}
+    head = f"{'cores':>5} {'beadpack us/particle-step':>27} {'LAMMPS us/particle-step':>25}"
+    print(f"{head} {'ratio (median of rounds)':>25}")
+    zc = 2 * meta["contacts"] / p.n
+    result = {"n": p.n, "phi": rec["phi"], "z_star": rec["z_star"], "contacts_per_particle": zc,
+              "rounds": args.repeats}  # fmt: skip
     for k in (1, 2):
-        b = ours[k]["us_median"]
-        lm = peer[k]["us_median"] if peer else float("nan")
-        print(f"{k:>5} {b:>27.3f} {lm:>25.3f} {b / lm:>7.2f}")
+        b = statistics.median(ours[k])
+        lm = statistics.median(peer[k]) if peer[k] else float("nan")
+        ratios = [x / y for x, y in zip(ours[k], peer[k], strict=True)] if peer[k] else [float("nan")]
+        ratio = statistics.median(ratios)
+        print(f"{k:>5} {b:>27.3f} {lm:>25.3f} {ratio:>25.2f}   (rounds: {', '.join(f'{x:.2f}' for x in ratios)})")
         result[f"beadpack_us_{k}"] = b
         result[f"lammps_us_{k}"] = lm
-        result[f"ratio_{k}"] = b / lm
+        result[f"ratio_{k}"] = ratio
+        result[f"ratios_{k}"] = ratios
     print(f"contacts per particle: {result['contacts_per_particle']:.2f}")
     print(json.dumps(result))
 

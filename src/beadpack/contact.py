@@ -179,26 +179,27 @@ def _contact_law(dx, dy, dz, d2, ri, rj, mi, mj, dvx, dvy, dvz, wix, wiy, wiz, w
             ty = 0.0
             tz = 0.0
         else:
-            # carry T with the rolling normal: project, keep the magnitude
+            # Carry T with the rolling normal (project it on the new tangent plane and keep its
+            # magnitude), rotate it about n by the mean spin of the pair (exactly), and scale it
+            # with K_T when the contact recedes (Elata–Berryman).  The scalar factors are formed
+            # apart from the vector and applied once, which keeps the dependency chain short.
             t2 = tx * tx + ty * ty + tz * tz
             if t2 > 0.0:
                 tn = tx * nx + ty * ny + tz * nz
                 tx -= tn * nx
                 ty -= tn * ny
                 tz -= tn * nz
-                p2 = t2 - tn * tn
-                if p2 > 0.0:
-                    # sqrt(t2/p2) = 1/sqrt(1 - x) with x = tn²/t2, tiny for a
-                    # normal that turns by ω dt: a series exact to round-off
-                    x = tn * tn / t2
-                    if x < 1e-4:
-                        s = 1.0 + x * (0.5 + x * (0.375 + x * 0.3125))
-                    else:
-                        s = math.sqrt(t2 / p2)
-                    tx *= s
-                    ty *= s
-                    tz *= s
-                # rotate about n by the mean spin of the pair (exact)
+                # magnitude: sqrt(t2/p2) = 1/sqrt(1 - x) with x = tn²/t2, tiny for a normal
+                # that turns by ω dt: a series exact to round-off
+                x = tn * tn / t2
+                if x < 1e-4:
+                    s = 1.0 + x * (0.5 + x * (0.375 + x * 0.3125))
+                elif x < 1.0:
+                    s = math.sqrt(1.0 / (1.0 - x))
+                else:
+                    s = 1.0
+                if h < hp:
+                    s *= math.sqrt(h / hp)
                 th = 0.5 * ((wix + wjx) * nx + (wiy + wjy) * ny + (wiz + wjz) * nz) * dt
                 # cos and sin by their series: exact to round-off for |θ| < 1e-2
                 # (θ = ω dt is tiny) and much cheaper than the library calls
@@ -209,16 +210,12 @@ def _contact_law(dx, dy, dz, d2, ri, rj, mi, mj, dvx, dvy, dvz, wix, wiy, wiz, w
                 else:
                     c = math.cos(th)
                     sn = math.sin(th)
+                c *= s
+                sn *= s
                 qx, qy, qz = _cross(nx, ny, nz, tx, ty, tz)
                 tx = tx * c + qx * sn
                 ty = ty * c + qy * sn
                 tz = tz * c + qz * sn
-                # Elata–Berryman: T scales with K_T when the contact recedes
-                if h < hp:
-                    s = math.sqrt(h / hp)
-                    tx *= s
-                    ty *= s
-                    tz *= s
         # incremental tangential elasticity
         kdt = alpha_t * kn * dt
         tx -= kdt * (vx - vn * nx)
