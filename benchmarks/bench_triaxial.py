@@ -247,7 +247,8 @@ def report(n: int) -> dict:
     summary: dict = {"n": n}
     print(f"\n=== issue 5 acceptance, n = {n} ===")
 
-    print("\n1. initial slopes (fit 1e-7 ≤ ε₁ ≤ 1e-6) against the stiffness matrix (axis-1 E, ν; isotropic E*, ν*)")
+    print("\n1. initial slopes (fit 1e-7 ≤ ε₁ ≤ 1e-6, or ≤ 2e-7 on early softening) against the stiffness matrix")
+    print("   (axis-1 E, ν; isotropic E*, ν*)")
     print(f"{'state':13s} {'P':>8s} {'E_init':>10s} {'E_axis':>10s} {'ratio':>7s} {'E*_iso':>10s} {'(1-2ν)init':>10s} "
           f"{'(1-2ν)mat':>10s} {'ratio':>7s} {'5%/10%':>7s} {'mobil.':>7s}")  # fmt: skip
     ok1 = []

@@ -90,7 +90,15 @@ def test_friction_sliding_is_what_softens_a_frictional_assembly():
     assert soft.mobilized_fraction > 0.02
     assert hard.E_matrix == pytest.approx(soft.E_matrix, rel=1e-9)  # same contacts, same K
     assert hard.E_init_slope == pytest.approx(hard.E_matrix, rel=0.02)
-    assert soft.E_init_slope < 0.99 * soft.E_matrix
+
+    # at 1 MPa and n = 200 the first points (q/P ≈ 5e-5) carry a settling offset of the same order,
+    # so compare the secants at the last strain, where the signal dominates
+    def last_secant(r):
+        t = r.table.dropna(subset=["q"])
+        return float(t.q.iloc[-1] / (t.eps1.iloc[-1] * r.E_matrix))
+
+    assert last_secant(hard) == pytest.approx(1.0, abs=0.02)
+    assert last_secant(soft) < 0.99 * last_secant(hard)
 
 
 # ------------------------------------------------------------ reversibility

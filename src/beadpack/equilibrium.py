@@ -124,7 +124,16 @@ def equilibrium_report(
                 serr = max(serr, abs(sig[ax, ax] - control.stress[ax]) / pr)
     m = p.mass
     ke = 0.5 * (m * np.sum(p.vel**2, axis=1)) + 0.5 * p.inertia * np.sum(p.omega**2, axis=1)
-    kmean = float(ke[keep].mean()) if keep.any() else 0.0
+    keep_ke = keep
+    if p.law.mu > 0 and len(c):
+        # A frictional grain with 2 contacts has a zero mode (a rigid rotation about the line through
+        # its contact points, the floppy mode that the stiffness matrix removes): no force opposes it
+        # and no damping acts on it, so kinetic energy caught in it never decays.  It carries no force,
+        # so such grains are left out of the kinetic criterion (their forces and torques still count).
+        loaded = c.N > 0
+        k = np.bincount(c.i[loaded], minlength=p.n) + np.bincount(c.j[loaded], minlength=p.n)
+        keep_ke = keep & (k >= 3)
+    kmean = float(ke[keep_ke].mean()) if keep_ke.any() else 0.0
     return EquilibriumReport(
         force=fmax / (a * a * pr),
         torque=tmax / (a**3 * pr),

@@ -285,7 +285,7 @@ def set_friction(p: Packing, mu: float) -> None:
 
 
 def release_sliding(p: Packing, pressure: float, *, amplitude: float = 1e-3, seed: int = 0,
-                    max_steps: int = 400_000, rounds: int = 3) -> StageReport:  # fmt: skip
+                    max_steps: int = 100_000, rounds: int = 3) -> StageReport:  # fmt: skip
     """Final paper-faithful settling: contacts held exactly at the Coulomb limit are released.
 
     Cundall's local damping creeps monotonically into equilibrium and leaves
@@ -293,20 +293,35 @@ def release_sliding(p: Packing, pressure: float, *, amplitude: float = 1e-3, see
     (§II C, App. A).  A gentle random agitation (r.m.s. ``amplitude``·√(P/ρ), far
     below any rearrangement) followed by relaxation with viscous damping only lets
     those contacts unload elastically; repeated up to ``rounds`` times while any
-    contact is still at the limit.
+    contact is still at the limit.  A round whose viscous relaxation has not met the
+    criteria after ``max_steps`` ends with a short Cundall-damped settle.
     """
-    from .analysis import sliding_count
+    from .analysis import rattlers, sliding_count
 
     rng = np.random.default_rng([seed, 0x51])
     v = amplitude * math.sqrt(pressure / p.material.rho)
     rep = None
     for _ in range(rounds):
-        p.vel += rng.normal(0.0, v, p.vel.shape)
-        r = equilibrate(
-            p, CellControl.isotropic(pressure, inertia=QUASISTATIC_INERTIA), name="release sliding contacts",
-            cundall=0.0, max_steps=max_steps, check_every=500, min_steps=5000,
-        )  # fmt: skip
+        kick = rng.normal(0.0, v, p.vel.shape)
+        # Only the backbone is agitated, and rattlers start at rest: a rattler set spinning in its
+        # cage keeps hitting its neighbours, which then never settle under viscous damping alone
+        # (seen: n = 300, kinetic energy held at 1.5 times the criterion for 400 000 steps).
+        ratt = rattlers(p.contacts(), p.n, frictional=p.law.mu > 0)
+        kick[ratt] = 0.0
+        p.vel[ratt] = 0.0
+        p.omega[ratt] = 0.0
+        p.vel += kick
+        ctl = CellControl.isotropic(pressure, inertia=QUASISTATIC_INERTIA)
+        r = equilibrate(p, ctl, name="release sliding contacts", cundall=0.0, max_steps=max_steps, check_every=500,
+                        min_steps=5000)  # fmt: skip
         rep = r if rep is None else rep.then(r)
+        if not r.converged:
+            # Viscous normal damping does not reach the tangential modes, so a last bit of kinetic
+            # energy can linger (seen: 1.1e-8 P a³ against 1e-8 after 400 000 steps, forces at
+            # 1e-6 a²P).  Local damping removes it; from so close to equilibrium the grains move
+            # far too little to bring a contact back to the limit (checked below).
+            r = equilibrate(p, ctl, name="settle", cundall=FAST_CUNDALL, max_steps=max_steps, check_every=500)
+            rep = rep.then(r)
         if sliding_count(p.contacts(), p.law.mu) == 0:
             break
     return rep

@@ -74,6 +74,31 @@ LOW_PRESSURE = 10e3
 ISOTROPIC_INERTIA = 1e-5
 
 
+def initial_fit_window(e1: np.ndarray, q: np.ndarray, first_strain: float, fit_max_strain: float) -> float:
+    """Upper strain of the initial-slope fit: ``fit_max_strain``, or 2 ``first_strain`` for early softening.
+
+    The wide window averages out the noise of stiff, high-pressure states.  Fragile
+    states (C and D at 10 kPa) soften from ε₁ ≈ 2e-7 on, and a wide window would read
+    that early nonlinearity as a lower slope.  The window is narrowed to the first
+    points when those are clean (secants q/ε₁ within 1 % of each other) and the secant
+    at ``fit_max_strain`` has fallen more than 3 % below theirs.
+    """
+    ok = np.isfinite(e1) & np.isfinite(q) & (e1 > 0)
+    e1, q = e1[ok], q[ok]
+    early = e1 <= 2.0 * first_strain * 1.05
+    wide = e1 <= fit_max_strain * 1.05
+    if early.sum() < 3 or wide.sum() <= early.sum():
+        return fit_max_strain
+    sec = q / e1
+    s0 = sec[early]
+    m0 = float(np.median(s0))
+    if m0 <= 0 or float(np.ptp(s0)) > 0.01 * m0:
+        return fit_max_strain
+    if float(sec[wide][-1]) < 0.97 * m0:
+        return 2.0 * first_strain
+    return fit_max_strain
+
+
 def default_inertia(pressure: float) -> float:
     """I = 1e-5 below 10 kPa, 1e-4 otherwise (§VII).
 
@@ -591,7 +616,7 @@ def triaxial_test(
     ``growth_time`` (τ_i units) is the ramp time constant, ``cell_inertia`` the
     lateral cell's inertia number, ``settle_time`` (τ_i) the zero-rate hold
     before loading, ``window`` the relative averaging window and
-    ``fit_max_strain`` the upper end of the initial-slope fit;
+    ``fit_max_strain`` the upper end of the initial-slope fit (narrowed by :func:`initial_fit_window`);
     ``sliding_moduli`` also computes E along axis 1 with the contacts at the
     Coulomb limit sliding (``E_matrix_sliding``).  The packing is not modified.
     """
@@ -665,7 +690,7 @@ def triaxial_test(
     e1 = table.eps1.to_numpy()
     qv = table.q.to_numpy()
     ev = table.eps_v.to_numpy()
-    fit = e1 <= fit_max_strain * (1.0 + window)
+    fit = e1 <= initial_fit_window(e1, qv, first_strain, fit_max_strain) * (1.0 + window)
     E_slope = _slope_through_origin(e1[fit], qv[fit])
     sv = _slope_through_origin(e1[fit], ev[fit])
     nu_slope = 0.5 * (1.0 - sv)
