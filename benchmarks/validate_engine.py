@@ -52,29 +52,36 @@ def main() -> None:
     print(f"isotropic: {eq}")
     print(f"  max |σ_aa - Σ|/Σ = {out['stress_error_max']:.2e}, Φ = {p.phi:.4f}")
 
-    # mixed control: ε̇1 imposed, σ2 = σ3 = P
+    # mixed control: ε̇1 imposed, σ2 = σ3 = P.  Started abruptly, the lateral cells lag for a moment;
+    # ramped over a few inertial times τ_i = sqrt(m/(aP)), as a triaxial test starts, they do not.
     out["mixed"] = []
-    for inertia in (1e-4, 1e-5):
+    tau_i = math.sqrt(float(p.mass.mean()) / (p.diameter * args.pressure))
+    for inertia, ramp in ((1e-4, 0.0), (1e-4, 2.0), (1e-4, 5.0), (1e-5, 0.0)):
         q = p.copy()
         rate = strain_rate_for_inertia(inertia, float(q.mass.mean()), q.diameter, args.pressure)
-        sim = Simulation(q, CellControl.triaxial(rate, args.pressure, inertia=inertia), cundall=0.0, check_every=50)
+        ctl = CellControl.triaxial(0.0, args.pressure, inertia=inertia)
+        sim = Simulation(q, ctl, cundall=0.0, check_every=50)
         L0 = q.L.copy()
         worst = 0.0
         eps1 = 0.0
+        t = 0.0
         t0 = time.perf_counter()
         while eps1 < 1e-4:
-            sim.run(200)
+            ctl.strain_rate[0] = rate * (1.0 if ramp == 0 else min(t / (ramp * tau_i), 1.0))
+            sim.run(100)
+            t += 100 * q.dt
             eps1 = float(1.0 - q.L[0] / L0[0])
             sd = np.diag(q.stress())
             worst = max(worst, float(np.max(np.abs(sd[1:] - args.pressure)) / args.pressure))
         rec = {
-            "inertia": inertia, "eps1": eps1, "lateral_error_max": worst,
+            "inertia": inertia, "ramp_tau_i": ramp, "eps1": eps1, "lateral_error_max": worst,
             "q_over_p": float((sd[0] - sd[1]) / args.pressure), "steps": q.step - p.step,
             "seconds": time.perf_counter() - t0,
         }  # fmt: skip
         out["mixed"].append(rec)
-        print(f"mixed control at I = {inertia:g}: eps1 = {eps1:.2e}, max lateral |σ - P|/P = {worst:.2e}, "
-              f"q/P = {rec['q_over_p']:.3e}")  # fmt: skip
+        start = "abrupt start" if ramp == 0 else f"rate ramped over {ramp:g} τ_i"
+        print(f"mixed control at I = {inertia:g} ({start}): eps1 = {eps1:.2e}, max lateral |σ - P|/P = "
+              f"{worst:.2e}, q/P = {rec['q_over_p']:.3e}")  # fmt: skip
     print(json.dumps(out, default=lambda x: None if isinstance(x, float) and math.isnan(x) else x))
 
 
