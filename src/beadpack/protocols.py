@@ -266,13 +266,31 @@ def compress_to(
     max_steps: int = 3_000_000,
     progress: bool = False,
 ) -> StageReport:
-    """Quasistatic isotropic change of the pressure to ``pressure`` (up or down), then full equilibrium."""
+    """Quasistatic isotropic change of the pressure to ``pressure`` (up or down), then full equilibrium.
+
+    Frictionless packings are taken by MD to the new pressure only within a factor 100 of the
+    criteria; the enthalpy minimiser then finishes and MD checks the result.  Their soft,
+    near-isostatic networks otherwise creep for millions of steps (seen: A0, n = 1000, 10 →
+    31.6 kPa, not converged after 3 million steps).
+    """
     check_range("pressure", pressure, 0.0, math.inf, low_open=True)
     check_range("inertia", inertia, 0.0, math.inf, low_open=True)
-    rep = equilibrate(
-        p, CellControl.isotropic(pressure, inertia=inertia), name=f"compress to {pressure:g} Pa",
-        cundall=cundall, max_steps=max_steps, progress=progress,
-    )  # fmt: skip
+    ctl = CellControl.isotropic(pressure, inertia=inertia)
+    name = f"compress to {pressure:g} Pa"
+    if p.law.mu == 0.0:
+        crit = EquilibriumCriteria()
+        loose = EquilibriumCriteria(*(100.0 * getattr(crit, k) for k in crit.__dataclass_fields__))
+        rep = equilibrate(p, ctl, name=name, cundall=cundall, max_steps=max_steps, criteria=loose, progress=progress)
+        t1 = time.perf_counter()
+        info = minimize_enthalpy(p, pressure)
+        rep_m = StageReport("enthalpy minimisation", info["evaluations"], time.perf_counter() - t1,
+                            info["success"], 0.0, info)  # fmt: skip
+        _log_stage(p, rep_m)
+        rep = rep.then(rep_m).then(
+            equilibrate(p, ctl, name="equilibrate mu=0", cundall=cundall, max_steps=max_steps, progress=progress)
+        )
+        return rep
+    rep = equilibrate(p, ctl, name=name, cundall=cundall, max_steps=max_steps, progress=progress)
     if cundall > 0 and 0.0 < p.law.mu < math.inf:
         r2 = release_sliding(p, pressure, seed=p.seed + p.step)
         rep = rep.then(r2)
