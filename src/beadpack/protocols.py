@@ -281,14 +281,19 @@ def compress_to(
         crit = EquilibriumCriteria()
         loose = EquilibriumCriteria(*(100.0 * getattr(crit, k) for k in crit.__dataclass_fields__))
         rep = equilibrate(p, ctl, name=name, cundall=cundall, max_steps=max_steps, criteria=loose, progress=progress)
-        t1 = time.perf_counter()
-        info = minimize_enthalpy(p, pressure)
-        rep_m = StageReport("enthalpy minimisation", info["evaluations"], time.perf_counter() - t1,
-                            info["success"], 0.0, info)  # fmt: skip
-        _log_stage(p, rep_m)
-        rep = rep.then(rep_m).then(
-            equilibrate(p, ctl, name="equilibrate mu=0", cundall=cundall, max_steps=max_steps, progress=progress)
-        )
+        # A minimiser can stop at a point that MD then leaves (a soft, unstable direction); MD
+        # checks each minimum for a bounded number of steps, and a failed check minimises again.
+        for _ in range(4):
+            t1 = time.perf_counter()
+            info = minimize_enthalpy(p, pressure)
+            rep_m = StageReport("enthalpy minimisation", info["evaluations"], time.perf_counter() - t1,
+                                info["success"], 0.0, info)  # fmt: skip
+            _log_stage(p, rep_m)
+            check = equilibrate(p, ctl, name="equilibrate mu=0", cundall=cundall, max_steps=min(max_steps, 50_000),
+                                progress=progress)  # fmt: skip
+            rep = rep.then(rep_m).then(check)
+            if check.converged:
+                break
         return rep
     rep = equilibrate(p, ctl, name=name, cundall=cundall, max_steps=max_steps, progress=progress)
     if cundall > 0 and 0.0 < p.law.mu < math.inf:
