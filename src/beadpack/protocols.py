@@ -174,6 +174,31 @@ def equilibrate(
     return rep
 
 
+def _minimise_and_check(p: Packing, pressure: float, ctl: CellControl, cundall: float, max_steps: int,
+                        progress: bool, rounds: int = 4) -> StageReport:  # fmt: skip
+    """Frictionless finish: enthalpy minimum, then an MD check of at most 50 000 steps, repeated.
+
+    A minimiser can stop at a point that MD then leaves along a soft, unstable direction, and
+    MD alone creeps for millions of steps in such near-isostatic networks (seen: A0, n = 1000);
+    a failed check therefore minimises again from where MD left the packing.
+    """
+    rep = None
+    for _ in range(rounds):
+        t1 = time.perf_counter()
+        info = minimize_enthalpy(p, pressure)
+        rep_m = StageReport("enthalpy minimisation", info["evaluations"], time.perf_counter() - t1,
+                            info["success"], 0.0, info)  # fmt: skip
+        _log_stage(p, rep_m)
+        if progress:
+            print(f"  minimised: {info['iterations']} iterations, {rep_m.seconds:.1f} s", flush=True)
+        check = equilibrate(p, ctl, name="equilibrate mu=0", cundall=cundall, max_steps=min(max_steps, 50_000),
+                            progress=progress)  # fmt: skip
+        rep = rep_m.then(check) if rep is None else rep.then(rep_m).then(check)
+        if check.converged:
+            break
+    return rep
+
+
 def compress_gas(
     n: int,
     pressure: float,
@@ -220,13 +245,9 @@ def compress_gas(
         if not final:
             return p, rep0
     if minimize:
-        t1 = time.perf_counter()
-        info = minimize_enthalpy(p, pressure)
-        rep_m = StageReport("enthalpy minimisation", info["evaluations"], time.perf_counter() - t1,
-                            info["success"], 0.0, info)  # fmt: skip
-        _log_stage(p, rep_m)
-        if progress:
-            print(f"  minimised: {info['iterations']} iterations, {rep_m.seconds:.1f} s", flush=True)
+        ctl = CellControl.isotropic(pressure, inertia=QUASISTATIC_INERTIA)
+        cund = cundall if final_cundall is None else final_cundall
+        return p, _minimise_and_check(p, pressure, ctl, cund, max_steps, progress)
     rep = equilibrate(
         p, CellControl.isotropic(pressure, inertia=QUASISTATIC_INERTIA if minimize else inertia),
         name=f"equilibrate mu={mu}" if minimize else f"compress gas mu={mu}",
@@ -281,20 +302,7 @@ def compress_to(
         crit = EquilibriumCriteria()
         loose = EquilibriumCriteria(*(100.0 * getattr(crit, k) for k in crit.__dataclass_fields__))
         rep = equilibrate(p, ctl, name=name, cundall=cundall, max_steps=max_steps, criteria=loose, progress=progress)
-        # A minimiser can stop at a point that MD then leaves (a soft, unstable direction); MD
-        # checks each minimum for a bounded number of steps, and a failed check minimises again.
-        for _ in range(4):
-            t1 = time.perf_counter()
-            info = minimize_enthalpy(p, pressure)
-            rep_m = StageReport("enthalpy minimisation", info["evaluations"], time.perf_counter() - t1,
-                                info["success"], 0.0, info)  # fmt: skip
-            _log_stage(p, rep_m)
-            check = equilibrate(p, ctl, name="equilibrate mu=0", cundall=cundall, max_steps=min(max_steps, 50_000),
-                                progress=progress)  # fmt: skip
-            rep = rep.then(rep_m).then(check)
-            if check.converged:
-                break
-        return rep
+        return rep.then(_minimise_and_check(p, pressure, ctl, cundall, max_steps, progress))
     rep = equilibrate(p, ctl, name=name, cundall=cundall, max_steps=max_steps, progress=progress)
     if cundall > 0 and 0.0 < p.law.mu < math.inf:
         r2 = release_sliding(p, pressure, seed=p.seed + p.step)
@@ -308,7 +316,7 @@ def set_friction(p: Packing, mu: float) -> None:
 
 
 def release_sliding(p: Packing, pressure: float, *, amplitude: float = 1e-3, seed: int = 0,
-                    max_steps: int = 100_000, rounds: int = 3) -> StageReport:  # fmt: skip
+                    max_steps: int = 100_000, rounds: int = 6) -> StageReport:  # fmt: skip
     """Final paper-faithful settling: contacts held exactly at the Coulomb limit are released.
 
     Cundall's local damping creeps monotonically into equilibrium and leaves
@@ -317,15 +325,17 @@ def release_sliding(p: Packing, pressure: float, *, amplitude: float = 1e-3, see
     below any rearrangement) followed by relaxation with viscous damping only lets
     those contacts unload elastically; repeated up to ``rounds`` times while any
     contact is still at the limit.  A round whose viscous relaxation has not met the
-    criteria after ``max_steps`` ends with a short Cundall-damped settle.
+    criteria after ``max_steps`` ends with a quench (velocities set to zero) and a second
+    viscous relaxation.
     """
     from .analysis import rattlers, sliding_count
 
     rng = np.random.default_rng([seed, 0x51])
     v = amplitude * math.sqrt(pressure / p.material.rho)
     rep = None
-    for _ in range(rounds):
-        kick = rng.normal(0.0, v, p.vel.shape)
+    for k in range(rounds):
+        # each round agitates half as hard: a strong kick sets new contacts sliding
+        kick = rng.normal(0.0, v * 0.5**k, p.vel.shape)
         # Only the backbone is agitated, and rattlers start at rest: a rattler set spinning in its
         # cage keeps hitting its neighbours, which then never settle under viscous damping alone
         # (seen: n = 300, kinetic energy held at 1.5 times the criterion for 400 000 steps).
@@ -340,10 +350,14 @@ def release_sliding(p: Packing, pressure: float, *, amplitude: float = 1e-3, see
         rep = r if rep is None else rep.then(r)
         if not r.converged:
             # Viscous normal damping does not reach the tangential modes, so a last bit of kinetic
-            # energy can linger (seen: 1.1e-8 P a³ against 1e-8 after 400 000 steps, forces at
-            # 1e-6 a²P).  Local damping removes it; from so close to equilibrium the grains move
-            # far too little to bring a contact back to the limit (checked below).
-            r = equilibrate(p, ctl, name="settle", cundall=FAST_CUNDALL, max_steps=max_steps, check_every=500)
+            # energy can linger (seen: 1.1e-8 P a³ against 1e-8 after 400 000 steps, with forces
+            # at 1e-6 a²P).  It is quenched: velocities and spins set to zero, then the same
+            # viscous relaxation.  (Local damping would remove it too, but its slow creep brings
+            # contacts back to the Coulomb limit: seen, 14 of them in a D state of 300 grains.)
+            p.vel[:] = 0.0
+            p.omega[:] = 0.0
+            p.L_dot[:] = 0.0
+            r = equilibrate(p, ctl, name="quench", cundall=0.0, max_steps=max_steps, check_every=500)
             rep = rep.then(r)
         if sliding_count(p.contacts(), p.law.mu) == 0:
             break
