@@ -9,6 +9,7 @@ stands in for the size and sparsity of a real packing, as in the notes
 Usage::
 
     python benchmarks/bench_moduli.py [--sizes 4000 32000] [--solvers auto cg] [--repeat 3]
+    python benchmarks/bench_moduli.py --state results/prep4000/C_4000_1_10kPa.h5 --replicate 2  # n = 32000
 
 Prints, for each size and solver, the median wall time of ``moduli()`` (all six
 load cases, Δ², estimates) and its CPU time (the honest figure on a shared
@@ -49,6 +50,39 @@ def diluted_fcc(n: int, pressure: float = 1e6, z_target: float = 7.0, seed: int 
     return p
 
 
+def replicate(p, k: int = 2):
+    """The periodic packing tiled k×k×k times: n k³ grains in the same state (forces, history).
+
+    A periodic equilibrium tiled by its own period is an equilibrium of the larger cell, with the
+    same contact network statistics, so it stands in for a real packing k³ times larger.
+    """
+    from beadpack.neighbours import build_pairs
+    from beadpack.state import Packing
+
+    n = p.n
+    shifts = np.array([[a, b, c] for a in range(k) for b in range(k) for c in range(k)], float) * p.L
+    pos = np.concatenate([p.pos + s for s in shifts])
+    q = Packing(pos=pos, radius=np.tile(p.radius, k**3), L=p.L * k, material=p.material, law=p.law, seed=p.seed)
+    q.meta = dict(p.meta)
+    skin = p.skin if p.skin > 0 else 0.1 * p.diameter
+    ni, nj = build_pairs(q.pos, q.radius, q.L, skin)
+    # history: the original pair (i mod n, j mod n), with the sign of T flipped if the order flipped
+    keys0 = p.pair_i.astype(np.int64) * n + p.pair_j.astype(np.int64)
+    o = np.argsort(keys0)
+    keys0 = keys0[o]
+    a, b = ni.astype(np.int64) % n, nj.astype(np.int64) % n
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    idx = np.clip(np.searchsorted(keys0, lo * n + hi), 0, keys0.size - 1)
+    found = keys0[idx] == lo * n + hi
+    src = o[idx]
+    sign = np.where(a <= b, 1.0, -1.0)[:, None]
+    q.pair_i, q.pair_j = ni, nj
+    q.tangential = np.where(found[:, None], p.tangential[src] * sign, 0.0)
+    q.h_prev = np.where(found, p.h_prev[src], 0.0)
+    q.skin = skin
+    return q
+
+
 def run(p, solver: str, repeat: int):
     times, cpu = [], []
     res = None
@@ -69,6 +103,7 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--z", type=float, default=7.0)
     ap.add_argument("--state", default=None, help="state (.h5 or pickle) to time instead of the lattice")
+    ap.add_argument("--replicate", type=int, default=1, help="tile the --state k×k×k times (n k³ grains)")
     args = ap.parse_args(argv)
     print(f"CHOLMOD available: {HAVE_CHOLMOD}")
     states = []
@@ -76,7 +111,12 @@ def main(argv=None):
         if args.state.endswith(".h5"):
             from beadpack.io import load_packing
 
-            states.append(("file", load_packing(args.state)))
+            p0 = load_packing(args.state)
+            if args.replicate > 1:
+                q = replicate(p0, args.replicate)
+                states.append((f"{args.state} tiled {args.replicate}^3", q))
+            else:
+                states.append(("file", p0))
         else:
             with open(args.state, "rb") as fh:
                 states.append(("file", pickle.load(fh)))
