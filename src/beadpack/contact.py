@@ -327,7 +327,8 @@ def pair_forces_accumulate(
 
     The pair list is cut into ``len(bounds) - 1`` fixed chunks; chunk ``c``
     adds the forces of its pairs into its own block ``acc[c*n:(c+1)*n]``
-    (columns: force 0–2, torque 3–5), its part of the diagonal virial of
+    (columns: force 0–2, torque 3–5; the blocks must be zero on entry, as
+    :func:`beadpack.dynamics.integrate_particles` leaves them), its part of the diagonal virial of
     eq. (1) into ``virial[c]`` and its largest overlap into ``h_max[c]``.
     No two chunks write the same memory, so there are no atomics and, for a
     given chunk count, the sums are bit-for-bit reproducible.  The history is
@@ -338,11 +339,9 @@ def pair_forces_accumulate(
     Lx, Ly, Lz = L[0], L[1], L[2]
     ex, ey, ez = strain_rate[0], strain_rate[1], strain_rate[2]
     for c in nb.prange(nchunk):
-        # unsigned indices spare numba's negative-index wraparound in the hot loop
+        # unsigned indices spare numba's negative-index wraparound in the hot loop; the block
+        # arrives zeroed (the particle kernel clears each row as it gathers it)
         off = np.uint64(c * n)
-        for q in range(off, off + n):
-            for col in range(6):
-                acc[q, col] = 0.0
         v0 = 0.0
         v1 = 0.0
         v2 = 0.0

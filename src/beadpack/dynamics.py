@@ -63,7 +63,8 @@ def integrate_particles(
     """Sum each grain's force over the pair chunks, then kick and drift that grain.
 
     ``acc`` holds one (n, 6) block per pair chunk (see
-    :func:`beadpack.contact.pair_forces_accumulate`).  Grains are cut into the
+    :func:`beadpack.contact.pair_forces_accumulate`); each row is cleared once
+    read, so the blocks are zero for the next step's pair kernel.  Grains are cut into the
     fixed chunks ``pbounds``; chunk ``c`` leaves its part of the kinetic
     stress ``Σ m v_α²`` in ``kin[c]`` and its largest squared non-affine
     displacement since the list was built in ``disp_max[c]``.
@@ -86,6 +87,8 @@ def integrate_particles(
             tx = acc[p, 3]
             ty = acc[p, 4]
             tz = acc[p, 5]
+            for col in range(6):
+                acc[p, col] = 0.0
             for b in range(1, nacc):
                 q = b * n + p
                 fx += acc[q, 0]
@@ -94,6 +97,8 @@ def integrate_particles(
                 tx += acc[q, 3]
                 ty += acc[q, 4]
                 tz += acc[q, 5]
+                for col in range(6):
+                    acc[q, col] = 0.0
             force[p, 0] = fx
             force[p, 1] = fy
             force[p, 2] = fz
@@ -388,7 +393,7 @@ class Simulation:
             pr = max(self.p.pressure(), 1e-30)
         return pr
 
-    def time_step(self) -> float:
+    def time_step(self, contacts=None) -> float:
         """dt = dt_fraction · π √(m*/K_N(h_ref)) (module docstring)."""
         if self.fixed_dt is not None:
             return float(self.fixed_dt)
@@ -400,7 +405,7 @@ class Simulation:
         # typical normal force under P (eq. 2 with zΦ ≈ 3.8), and its overlap
         n_typ = math.pi * a * a * pr / 3.8
         h_p = float(hertz_overlap_from_force(n_typ, rstar, et))
-        c = p.contacts(include_zero_force=True)
+        c = p.contacts(include_zero_force=True) if contacts is None else contacts
         h_max = float(c.overlap.max()) if len(c) else 0.0
         # head-on Hertz collision at twice the fastest grain speed
         vmax = 2.0 * float(np.sqrt((p.vel**2).sum(axis=1).max())) if p.n else 0.0
@@ -410,18 +415,19 @@ class Simulation:
         kn = float(hertz_stiffness(h_ref, rstar, et))
         return self.dt_fraction * math.pi * math.sqrt(mstar / kn)
 
-    def _update_cell_params(self) -> None:
+    def _update_cell_params(self, contacts=None) -> None:
         """Recompute cell mass, cell-mode frequency and rate cap; stored in the packing."""
         p = self.p
         a = p.diameter
         mass = self.control.cell_mass(p.L, self._grain_mass, a)
         cap = self.control.rate_cap(self._grain_mass, a)
-        c = p.contacts()
+        c = p.contacts() if contacts is None else contacts.subset(contacts.N > 0.0)
         if len(c):
             # Longitudinal stiffness of the cell mode, ≈ B + 4G/3 ≈ 2.8 B^e with the
             # effective-medium B^e of the *current* stress and coordination (eq. 23);
             # a gas with transient collisions thus gets almost no cell damping.
-            sig = max(float(np.trace(p.stress(kinetic=False))) / 3.0, 0.0)
+            # the contact part of eq. (1), from the contacts at hand
+            sig = max(float(np.einsum("ka,ka->", c.force, c.branch)) / (3.0 * p.volume), 0.0)
             zphi = 2.0 * len(c) / p.n * p.phi
             be = 0.5 * (zphi * p.material.E_tilde / (3.0 * math.pi)) ** (2.0 / 3.0) * sig ** (1.0 / 3.0)
             voigt = np.einsum("k,ka->a", c.K_N, (c.normal * c.branch) ** 2) / p.volume
@@ -518,9 +524,11 @@ class Simulation:
         )
 
     def _periodic(self) -> None:
+        # one contact list for both updates: building it is the serial cost of this call
+        c = self.p.contacts(include_zero_force=True)
         if self.fixed_dt is None:
-            self.p.dt = self.time_step()
-        self._update_cell_params()
+            self.p.dt = self.time_step(c)
+        self._update_cell_params(c)
         self._load_cell_params()
 
     def equilibrium(self) -> EquilibriumReport:
