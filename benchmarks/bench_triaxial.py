@@ -77,7 +77,7 @@ def _recipes(n: int, seed: int) -> list[tuple[str, object, list]]:
         return CellControl.isotropic(P, inertia=inertia)
 
     crit = EquilibriumCriteria()
-    loose = EquilibriumCriteria(*(100.0 * getattr(crit, k) for k in crit.__dataclass_fields__))
+    loose = crit.scaled(100.0)
     P0 = 10e3
     items = [
         ("A_10k", gas(0.0), [

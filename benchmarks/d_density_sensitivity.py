@@ -35,8 +35,7 @@ def run(n: int, pressure: float, seed: int, inertia=pr.GAS_INERTIA, velocity=0.1
     t0 = time.perf_counter()
     v = velocity * math.sqrt(1e-3 * 1e3 / 2500.0)
     p = pr.granular_gas(n, phi0, seed=seed, law=ContactLaw(mu=0.3, zeta=zeta), velocity=v)
-    crit = EquilibriumCriteria()
-    loose = EquilibriumCriteria(*(100 * getattr(crit, k) for k in crit.__dataclass_fields__))
+    loose = EquilibriumCriteria().scaled(100.0)
     pr.equilibrate(p, CellControl.isotropic(pressure, inertia=inertia), name="gas", cundall=0.0,
                    max_steps=3_000_000, criteria=loose)  # fmt: skip
     p.law = ContactLaw(mu=0.3)

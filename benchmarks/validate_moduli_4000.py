@@ -2,7 +2,7 @@
 
 For every state given (or every ``*_10kPa.h5`` in ``--states``): B/B_e, B_voigt/B_e, B_reuss/B_e (Fig. 4),
 whether B_reuss ≤ B ≤ B_voigt, G_voigt/G and G_lrj/G (Fig. 6), ν*, the isotropy defect
-|C44 − (C11 − C12)/2| / C44 averaged over the three pairs, and the wall time of ``moduli`` (all six
+|⟨C44⟩ − ⟨(C_aa + C_bb − 2 C_ab)/4⟩| / ⟨C44⟩ of ``moduli``, and the wall time of ``moduli`` (all six
 load cases and every estimate) with its solver.  A0 states are also computed as A00 (no tangential
 stiffness), and their B and G compared.
 
@@ -17,18 +17,8 @@ import time
 import warnings
 from pathlib import Path
 
-import numpy as np
-
 from beadpack.elasticity import moduli
 from beadpack.io import load_packing
-
-
-def isotropy_defect(C: np.ndarray) -> float:
-    C = np.asarray(C)
-    d = []
-    for (a, b), s in zip(((0, 1), (0, 2), (1, 2)), (5, 4, 3), strict=True):
-        d.append(abs(C[s, s] - 0.5 * (0.5 * (C[a, a] + C[b, b]) - C[a, b])) / C[s, s])
-    return float(np.mean(d))
 
 
 def one(path: Path, frictionless: bool = False) -> dict:
@@ -55,7 +45,7 @@ def one(path: Path, frictionless: bool = False) -> dict:
         "Gvoigt_over_G": d["G_voigt"] / d["G"],
         "Glrj_over_G": d["G_lrj"] / d["G"],
         "lrj_closer": bool(abs(d["G_lrj"] / d["G"] - 1) < abs(d["G_voigt"] / d["G"] - 1)),
-        "isotropy_defect": isotropy_defect(d["C"]),
+        "isotropy_defect": d["isotropy_defect"],
         "seconds": wall,
         "solver": d["solver"],
     }

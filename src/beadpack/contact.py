@@ -127,6 +127,15 @@ def _min_image(d, length):
 
 
 @nb.njit(cache=True, fastmath=True, inline="always")
+def _branch(xi, yi, zi, xj, yj, zj, Lx, Ly, Lz):
+    """Branch vector from i to j (minimum image) and its squared length; scalars only."""
+    dx = _min_image(xj - xi, Lx)
+    dy = _min_image(yj - yi, Ly)
+    dz = _min_image(zj - zi, Lz)
+    return dx, dy, dz, dx * dx + dy * dy + dz * dz
+
+
+@nb.njit(cache=True, fastmath=True, inline="always")
 def _contact_law(dx, dy, dz, d2, ri, rj, mi, mj, dvx, dvy, dvz, wix, wiy, wiz, wjx, wjy, wjz, tx, ty, tz, hp,
                  ex, ey, ez, e_tilde, alpha_t, mu, zeta, dt):  # fmt: skip
     """The contact law of one touching pair (module docstring); scalars only.
@@ -277,10 +286,7 @@ def pair_forces(
     for k in nb.prange(m):
         i = pair_i[k]
         j = pair_j[k]
-        dx = _min_image(pos[j, 0] - pos[i, 0], Lx)
-        dy = _min_image(pos[j, 1] - pos[i, 1], Ly)
-        dz = _min_image(pos[j, 2] - pos[i, 2], Lz)
-        d2 = dx * dx + dy * dy + dz * dz
+        dx, dy, dz, d2 = _branch(pos[i, 0], pos[i, 1], pos[i, 2], pos[j, 0], pos[j, 1], pos[j, 2], Lx, Ly, Lz)
         rs = radius[i] + radius[j]
         if d2 >= rs * rs or active[k] == 0:
             for col in range(NCOL):
@@ -349,10 +355,7 @@ def pair_forces_accumulate(
         for k in range(np.uint64(bounds[c]), np.uint64(bounds[c + 1])):
             i = np.uint64(pair_i[k])
             j = np.uint64(pair_j[k])
-            dx = _min_image(pos[j, 0] - pos[i, 0], Lx)
-            dy = _min_image(pos[j, 1] - pos[i, 1], Ly)
-            dz = _min_image(pos[j, 2] - pos[i, 2], Lz)
-            d2 = dx * dx + dy * dy + dz * dz
+            dx, dy, dz, d2 = _branch(pos[i, 0], pos[i, 1], pos[i, 2], pos[j, 0], pos[j, 1], pos[j, 2], Lx, Ly, Lz)
             ri = radius[i]
             rj = radius[j]
             rs = ri + rj

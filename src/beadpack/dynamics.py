@@ -81,15 +81,13 @@ def integrate_particles(
         k2 = 0.0
         dmax = 0.0
         for p in range(pbounds[c], pbounds[c + 1]):
-            fx = acc[p, 0]
-            fy = acc[p, 1]
-            fz = acc[p, 2]
-            tx = acc[p, 3]
-            ty = acc[p, 4]
-            tz = acc[p, 5]
-            for col in range(6):
-                acc[p, col] = 0.0
-            for b in range(1, nacc):
+            fx = 0.0
+            fy = 0.0
+            fz = 0.0
+            tx = 0.0
+            ty = 0.0
+            tz = 0.0
+            for b in range(nacc):
                 q = b * n + p
                 fx += acc[q, 0]
                 fy += acc[q, 1]

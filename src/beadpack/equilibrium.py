@@ -36,6 +36,10 @@ class EquilibriumCriteria:
         for k, v in asdict(self).items():
             check_range(k, v, 0.0, math.inf, low_open=True)
 
+    def scaled(self, factor: float) -> EquilibriumCriteria:
+        """Every tolerance multiplied by ``factor`` (a loose stage before a full equilibration)."""
+        return EquilibriumCriteria(**{k: factor * v for k, v in asdict(self).items()})
+
 
 @dataclass
 class EquilibriumReport:

@@ -179,32 +179,3 @@ def _merge_history(old_i, old_j, old_tang, old_hprev, new_i, new_j, n):
             tang[b, 2] = old_tang[a, 2]
             hprev[b] = old_hprev[a]
     return tang, hprev
-
-
-@nb.njit(cache=True)
-def incidence_csr(pair_i, pair_j, n):
-    """CSR list of the pairs touching each grain: ``ptr, idx, side``.
-
-    ``side`` is 0 when the grain is the pair's i, 1 when it is j; the gather
-    kernel uses it to pick the sign of the force and the right torque.
-    """
-    m = pair_i.shape[0]
-    ptr = np.zeros(n + 1, np.int64)
-    for k in range(m):
-        ptr[pair_i[k] + 1] += 1
-        ptr[pair_j[k] + 1] += 1
-    for p in range(n):
-        ptr[p + 1] += ptr[p]
-    fill = ptr[:-1].copy()
-    idx = np.empty(2 * m, np.int32)
-    side = np.empty(2 * m, np.int8)
-    for k in range(m):
-        a = pair_i[k]
-        idx[fill[a]] = k
-        side[fill[a]] = 0
-        fill[a] += 1
-        b = pair_j[k]
-        idx[fill[b]] = k
-        side[fill[b]] = 1
-        fill[b] += 1
-    return ptr, idx, side

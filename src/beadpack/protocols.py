@@ -237,7 +237,7 @@ def compress_gas(
         raise ParameterError(f"minimize = True needs mu = 0, not {mu}: friction has no energy function")
     crit = EquilibriumCriteria()
     if minimize or not final:
-        loose = EquilibriumCriteria(*(pre_factor * getattr(crit, k) for k in crit.__dataclass_fields__))
+        loose = crit.scaled(pre_factor)
         rep0 = equilibrate(
             p, CellControl.isotropic(pressure, inertia=inertia), name=f"compress gas mu={mu}", cundall=cundall,
             max_steps=max_steps, criteria=loose, progress=progress,
@@ -299,8 +299,7 @@ def compress_to(
     ctl = CellControl.isotropic(pressure, inertia=inertia)
     name = f"compress to {pressure:g} Pa"
     if p.law.mu == 0.0:
-        crit = EquilibriumCriteria()
-        loose = EquilibriumCriteria(*(100.0 * getattr(crit, k) for k in crit.__dataclass_fields__))
+        loose = EquilibriumCriteria().scaled(100.0)
         rep = equilibrate(p, ctl, name=name, cundall=cundall, max_steps=max_steps, criteria=loose, progress=progress)
         return rep.then(_minimise_and_check(p, pressure, ctl, cundall, max_steps, progress))
     rep = equilibrate(p, ctl, name=name, cundall=cundall, max_steps=max_steps, progress=progress)
