@@ -55,6 +55,16 @@ def test_lubricated_assembly_is_denser_and_better_coordinated(a_and_d):
     assert rd["n_sliding"] == 0 and ra["n_sliding"] == 0
 
 
+def test_gas_compacts_before_local_damping(a_and_d):
+    """D: the gas stage runs undamped to the loose criteria; only then does local damping settle it."""
+    _, d = a_and_d
+    st = d.meta["stages"]
+    assert [s["name"] for s in st[:2]] == ["compress gas mu=0.3", "equilibrate mu=0.3"]
+    assert st[0]["converged"] and st[0]["equilibrium"]["criteria"]["force_tol"] == pytest.approx(1e-2)
+    assert st[1]["equilibrium"]["criteria"]["force_tol"] == pytest.approx(1e-4)
+    assert d.meta["prepare"]["gas_cundall"] == 0.0
+
+
 def test_cycle_resumes_and_refuses_foreign_folder(a_and_d, tmp_path):
     a, _ = a_and_d
     src = tmp_path / "a.h5"

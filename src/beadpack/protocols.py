@@ -226,7 +226,8 @@ def compress_gas(
     which skips the slow creep of soft near-isostatic networks, then every
     packing by damped MD until the criteria hold.  With ``final = False`` the
     run stops after stage 1 (used before friction is switched on: the contact
-    network is formed, only its residual creep is left).
+    network is formed, only its residual creep is left).  Stage 1 runs with
+    ``cundall`` (the paper's dynamics when 0), stage 2 with ``final_cundall``.
     """
     check_range("pressure", pressure, 0.0, math.inf, low_open=True)
     check_range("inertia", inertia, 0.0, math.inf, low_open=True)
@@ -236,25 +237,22 @@ def compress_gas(
     if minimize and mu != 0.0:
         raise ParameterError(f"minimize = True needs mu = 0, not {mu}: friction has no energy function")
     crit = EquilibriumCriteria()
-    if minimize or not final:
-        loose = crit.scaled(pre_factor)
-        rep0 = equilibrate(
-            p, CellControl.isotropic(pressure, inertia=inertia), name=f"compress gas mu={mu}", cundall=cundall,
-            max_steps=max_steps, criteria=loose, progress=progress,
-        )  # fmt: skip
-        if not final:
-            return p, rep0
-    if minimize:
-        ctl = CellControl.isotropic(pressure, inertia=QUASISTATIC_INERTIA)
-        cund = cundall if final_cundall is None else final_cundall
-        return p, _minimise_and_check(p, pressure, ctl, cund, max_steps, progress)
-    rep = equilibrate(
-        p, CellControl.isotropic(pressure, inertia=QUASISTATIC_INERTIA if minimize else inertia),
-        name=f"equilibrate mu={mu}" if minimize else f"compress gas mu={mu}",
-        cundall=cundall if final_cundall is None else final_cundall,
-        max_steps=max_steps, progress=progress,
+    loose = crit.scaled(pre_factor)
+    rep0 = equilibrate(
+        p, CellControl.isotropic(pressure, inertia=inertia), name=f"compress gas mu={mu}", cundall=cundall,
+        max_steps=max_steps, criteria=loose, progress=progress,
     )  # fmt: skip
-    return p, rep
+    if not final:
+        return p, rep0
+    ctl = CellControl.isotropic(pressure, inertia=QUASISTATIC_INERTIA)
+    cund = cundall if final_cundall is None else final_cundall
+    if minimize:
+        return p, rep0.then(_minimise_and_check(p, pressure, ctl, cund, max_steps, progress))
+    # The gas compacts under the paper's dynamics; the final damping only settles the jammed network.
+    # Local damping from the start slows compaction about threefold (D, n = 1000, 1 kPa: 708 000 steps
+    # to equilibrium with it throughout, 242 000 steps to the same Φ without it).
+    rep = equilibrate(p, ctl, name=f"equilibrate mu={mu}", cundall=cund, max_steps=max_steps, progress=progress)
+    return p, rep0.then(rep)
 
 
 # ---------------------------------------------------------------------------
@@ -475,7 +473,7 @@ def prepare(
     p.meta["series"] = series
     p.meta["prepare"] = {
         "series": series, "n": n, "pressure": pressure, "seed": seed, "cundall": cundall,
-        "gas_inertia": gas_inertia, "phi0": phi0, "seconds": time.perf_counter() - t0,
+        "gas_inertia": gas_inertia, "gas_cundall": gas_cundall, "phi0": phi0, "seconds": time.perf_counter() - t0,
         "c_recipe": asdict(c_recipe or CRecipe()) if series == "C" else None,
     }  # fmt: skip
     return p
