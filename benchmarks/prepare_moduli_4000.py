@@ -1,10 +1,11 @@
 """n = 4000 states at 10 kPa for the moduli checks of issue 4 (item 4), with their preparation cost.
 
-One sample per series (seed 1): A and A0, B (``prepare``); C by vibrating the A state as ``prepare("C")``
-does (``protocols.vibrate`` then ``release_sliding``); D prepared at its recipe pressure of 1 kPa, then
+One sample per series and call (``--seed``, default 1): A and A0, B (``prepare``); C by vibrating the A state
+as ``prepare("C")`` does (``protocols.vibrate`` then ``release_sliding``); D prepared at its recipe pressure of 1 kPa, then
 compressed quasistatically to 10 kPa (``compress_to``).  Each state is saved under ``--out`` with its
 wall time and time steps, and a JSON line is printed per state.  Existing states are kept (rerun to
-continue).  Then ``python benchmarks/validate_moduli_4000.py --states DIR`` measures the moduli.
+continue; a D state saved at 1 kPa is reused).  Then ``python benchmarks/validate_moduli_4000.py --states DIR``
+measures the moduli.
 
     NUMBA_NUM_THREADS=1 python benchmarks/prepare_moduli_4000.py --series A B --out results/prep4000
 """
@@ -46,11 +47,14 @@ def make(series: str, n: int, seed: int, out: Path) -> None:
         p.meta["series"] = "C"
         extra["steps_from_A"] = _steps(p) - s0
     elif series == "D":
-        p = prepare("D", n, 1e3, seed=seed)
         d1 = out / f"D_{n}_{seed}_1kPa.h5"
-        save_packing(p, d1, extra={"benchmark": "prepare_moduli_4000"})
+        if d1.exists():  # the 1 kPa preparation is kept too: only the compression to 10 kPa is left
+            p = load_packing(d1)
+        else:
+            p = prepare("D", n, 1e3, seed=seed)
+            save_packing(p, d1, extra={"benchmark": "prepare_moduli_4000"})
         r = analyse(p, series="D")
-        extra["at_1kPa"] = {"seconds": time.perf_counter() - t0, "steps": _steps(p),
+        extra["at_1kPa"] = {"seconds": p.meta["prepare"]["seconds"], "steps": _steps(p),
                             **{k: r[k] for k in ("phi", "z", "z_star", "x0")}}  # fmt: skip
         compress_to(p, P)
     else:

@@ -17,6 +17,8 @@ import time
 import warnings
 from pathlib import Path
 
+import numpy as np
+
 from beadpack.elasticity import moduli
 from beadpack.io import load_packing
 
@@ -70,9 +72,22 @@ def main() -> None:
     for r in rows:
         print(f"{r['state']:<26}" + "".join(f"{r[k]:>16.4g}" for k in keys)
               + f"{str(r['bounds_hold']):>8}{str(r['lrj_closer']):>7}  {r['solver']}")  # fmt: skip
-    a0 = [r for r in rows if r["series"] == "A0"]
-    if len(a0) == 2:
-        print(f"A00 against A0: B ratio {a0[1]['B'] / a0[0]['B']:.3f}, G ratio {a0[1]['G'] / a0[0]['G']:.4f}")
+    # A00 against A0, state by state (each A0 row is followed by its A00 row)
+    pairs = [(r, rows[k + 1]) for k, r in enumerate(rows[:-1]) if r["series"] == "A0" and "(A00)" not in r["state"]]
+    for a0, a00 in pairs:
+        print(f"A00 against A0 ({a0['state']}): B ratio {a00['B'] / a0['B']:.3f}, G ratio {a00['G'] / a0['G']:.4f}")
+    print("\nmean ± s.d. over the states of each series (n_states):")
+    groups: dict[str, list] = {}
+    for r in rows:
+        groups.setdefault(r["series"] + (" (A00)" if "(A00)" in r["state"] else ""), []).append(r)
+    for name, rs in groups.items():
+        cells = []
+        for k in keys:
+            v = np.array([r[k] for r in rs], float)
+            sd = v.std(ddof=1) if v.size > 1 else 0.0
+            cells.append(f"{k} {v.mean():.4g}±{sd:.2g}")
+        ok = all(r["bounds_hold"] for r in rs), all(r["lrj_closer"] for r in rs)
+        print(f"  {name} ({len(rs)}): " + ", ".join(cells) + f"; bounds hold {ok[0]}, LRJ closer {ok[1]}")
     print(json.dumps(rows))
 
 
