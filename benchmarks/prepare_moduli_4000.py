@@ -1,8 +1,8 @@
 """n = 4000 states at 10 kPa for the moduli checks of issue 4 (item 4), with their preparation cost.
 
 One sample per series and call (``--seed``, default 1): A and A0, B (``prepare``); C by vibrating the A state
-as ``prepare("C")`` does (``protocols.vibrate`` then ``release_sliding``); D prepared at its recipe pressure of 1 kPa, then
-compressed quasistatically to 10 kPa (``compress_to``).  Each state is saved under ``--out`` with its
+as ``prepare("C")`` does (``protocols.vibrate`` then ``release_sliding``); D prepared at its recipe pressure of
+1 kPa, then compressed quasistatically to 10 kPa (``compress_to``).  Each state is saved under ``--out`` with its
 wall time and time steps, and a JSON line is printed per state.  Existing states are kept (rerun to
 continue; a D state saved at 1 kPa is reused).  Then ``python benchmarks/validate_moduli_4000.py --states DIR``
 measures the moduli.
