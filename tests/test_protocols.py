@@ -9,7 +9,15 @@ from beadpack.analysis import analyse
 from beadpack.errors import ParameterError, StateFileError
 from beadpack.io import save_packing
 from beadpack.neighbours import build_pairs
-from beadpack.protocols import granular_gas, half_decade_levels, prepare, run_cycle
+from beadpack.protocols import (
+    CRecipe,
+    granular_gas,
+    half_decade_levels,
+    prepare,
+    release_sliding,
+    run_cycle,
+    vibrate,
+)
 
 P = 2e5  # high pressure: small test packings equilibrate quickly
 
@@ -63,6 +71,22 @@ def test_gas_compacts_before_local_damping(a_and_d):
     assert st[0]["converged"] and st[0]["equilibrium"]["criteria"]["force_tol"] == pytest.approx(1e-2)
     assert st[1]["equilibrium"]["criteria"]["force_tol"] == pytest.approx(1e-4)
     assert d.meta["prepare"]["gas_cundall"] == 0.0
+
+
+def test_vibration_keeps_density_and_loses_contacts(a_and_d):
+    """C from A (§III): nearly as dense, far less coordinated; compacted undamped, then settled."""
+    a, _ = a_and_d
+    c = a.copy()
+    reps = vibrate(c, P, CRecipe(), seed=3)
+    release_sliding(c, P, seed=3)
+    ra, rc = analyse(a), analyse(c)
+    assert [r.name for r in reps] == ["vibrate: agitation", "vibrate: recompress", "vibrate: settle"]
+    assert reps[1].equilibrium["criteria"]["force_tol"] == pytest.approx(1e-2) and reps[2].converged
+    assert abs(rc["phi"] - ra["phi"]) < 0.01
+    assert rc["z"] < ra["z"] - 1.0
+    assert rc["n_sliding"] == 0
+    s = np.diag(c.stress())
+    assert np.all(np.abs(s - P) / P < 1e-4)
 
 
 def test_cycle_resumes_and_refuses_foreign_folder(a_and_d, tmp_path):

@@ -384,8 +384,13 @@ class CRecipe:
     inertia: float = 1e-3
 
 
-def vibrate(p: Packing, pressure: float, recipe: CRecipe, *, seed: int = 0, progress: bool = False) -> list:
-    """Series C from an A packing (in place): dilation, agitation, recompression (see :class:`CRecipe`)."""
+def vibrate(p: Packing, pressure: float, recipe: CRecipe, *, seed: int = 0, cundall: float = FAST_CUNDALL,
+            progress: bool = False) -> list:  # fmt: skip
+    """Series C from an A packing (in place): dilation, agitation, recompression (see :class:`CRecipe`).
+
+    The recompression runs under the paper's dynamics until the criteria hold within a factor 100,
+    then Cundall damping ``cundall`` (0: viscous only) settles it, as in :func:`compress_gas`.
+    """
     reports = []
     rng = np.random.default_rng([seed, 0xC])
     f = 1.0 + recipe.dilation
@@ -413,8 +418,14 @@ def vibrate(p: Packing, pressure: float, recipe: CRecipe, *, seed: int = 0, prog
     set_friction(p, 0.3)
     reports.append(
         equilibrate(
-            p, CellControl.isotropic(pressure, inertia=recipe.inertia), name="vibrate: recompress",
-            progress=progress,
+            p, CellControl.isotropic(pressure, inertia=recipe.inertia), name="vibrate: recompress", cundall=0.0,
+            criteria=EquilibriumCriteria().scaled(100.0), progress=progress,
+        )  # fmt: skip
+    )
+    reports.append(
+        equilibrate(
+            p, CellControl.isotropic(pressure, inertia=QUASISTATIC_INERTIA), name="vibrate: settle",
+            cundall=cundall, progress=progress,
         )  # fmt: skip
     )
     return reports
@@ -463,7 +474,7 @@ def prepare(
                         final=not (series == "C" or rec["final_mu"] != mu0), final_cundall=cundall)  # fmt: skip
     if series == "C":
         set_friction(p, 0.3)
-        vibrate(p, pressure, c_recipe or CRecipe(), seed=seed, progress=progress)
+        vibrate(p, pressure, c_recipe or CRecipe(), seed=seed, cundall=cundall, progress=progress)
     elif rec["final_mu"] != mu0:
         set_friction(p, rec["final_mu"])
         equilibrate(p, CellControl.isotropic(pressure, inertia=QUASISTATIC_INERTIA), name="friction on",
