@@ -125,16 +125,20 @@ def test_fcc_frictionless_cauchy():
 def test_sc_frictionless_is_a_mechanism():
     # frictionless SC: planes slide freely (C44 = 0) -> never a garbage modulus
     for solver in SOLVERS:
-        with pytest.raises(SingularBackbone, match="grains"):
+        with pytest.raises(SingularBackbone, match="macroscopic mechanism|grains"):
             moduli(simple_cubic(3, 1e5), frictionless=True, solver=solver)
 
 
 def test_sc_even_lattice_gear_modes():
     # with an even number of grains per row, counter-rotating "gear" patterns of the SC lattice are
-    # mechanisms of the frictional network (the contacts along the axis only twist)
+    # mechanisms of the frictional network (the contacts along the axis only twist); no strain
+    # excites them, so they are found, projected out, and C is the lattice's own
+    ref = moduli(simple_cubic(3, 1e5))
     for solver in SOLVERS:
-        with pytest.raises(SingularBackbone, match="largest amplitudes on grains"):
-            moduli(simple_cubic(4, 1e5), solver=solver)
+        with pytest.warns(RuntimeWarning, match="mechanism"):
+            m = moduli(simple_cubic(4, 1e5), solver=solver)
+        np.testing.assert_allclose(m.C, ref.C, rtol=0, atol=1e-8 * np.abs(ref.C).max())
+        assert m.n_floppy > 0 == ref.n_floppy
 
 
 # ---------------------------------------------------------------- invariants
@@ -497,3 +501,35 @@ def test_to_dict_has_documented_keys(rand_t):
     assert np.array(d["C"]).shape == (6, 6) and np.array(d["S"]).shape == (6, 6)
     json.dumps(d)
     assert d["seconds"] > 0 and d["n_backbone"] <= rand_t.n
+
+
+def test_unloaded_mechanism_is_deflated_and_a_loaded_one_raises():
+    """A null vector that no load excites cannot change C (found and projected out); one the loads see raises."""
+    from types import SimpleNamespace
+
+    rng = np.random.default_rng(7)
+    n = 24
+    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    lam = np.linspace(1.0, 3.0, n)
+    lam[0] = 0.0  # one exact mechanism, m = Q[:, 0]
+    K = (Q * lam) @ Q.T
+    m = Q[:, 0]
+    pinv = (Q[:, 1:] / lam[1:]) @ Q[:, 1:].T  # a solve that returns the minimum-norm answer
+
+    class Solver:
+        def solve(self, b):
+            return pinv @ b
+
+    sysm = SimpleNamespace(nd=6, backbone=np.arange(n // 6))
+    red = SimpleNamespace(Q=sp.identity(n, format="csr"))
+    z = rng.standard_normal(n)
+    loads = Q[:, 1:7] @ rng.standard_normal((6, 6))  # orthogonal to m
+    found: list = []
+    el._mechanism_check(K, Solver(), pinv @ (K @ z), z, sysm, red, 1.0, loads, found)
+    assert len(found) == 1 and abs(abs(found[0] @ m) - 1.0) < 1e-10
+    # the same check passes once the mechanism is known
+    z2 = rng.standard_normal(n)
+    assert el._mechanism_check(K, Solver(), pinv @ (K @ z2), z2, sysm, red, 1.0, loads, found) < 1e-10
+    # a load with a component along the mechanism: a singular backbone
+    with pytest.raises(SingularBackbone, match="coupling to the loads"):
+        el._mechanism_check(K, Solver(), pinv @ (K @ z), z, sysm, red, 1.0, loads + 0.1 * m[:, None], [])

@@ -610,6 +610,21 @@ class _CholmodSolver(_Solver):
         return self.f(B)
 
 
+class _Refined(_Solver):
+    """A factor of K + βI used on the range of a singular K, with iterative refinement (β ≪ the soft modes)."""
+
+    def __init__(self, inner: _Solver, K: sp.csr_matrix, steps: int = 6):
+        self.inner, self.K, self.steps = inner, K, steps
+        self.name = inner.name + "+shift"
+        self.info = dict(inner.info)
+
+    def solve(self, B):
+        X = self.inner.solve(B)
+        for _ in range(self.steps):
+            X = X + self.inner.solve(B - self.K @ X)
+        return X
+
+
 class _FactorFailure(Exception):
     def __init__(self, msg, column):
         super().__init__(msg)
@@ -955,9 +970,19 @@ def _paper_style(C: np.ndarray) -> dict:
     }
 
 
-def _mechanism_check(K, solver: _Solver, X_test: np.ndarray, z: np.ndarray, sysm, red: _Reduced, kbar: float):
-    """Raise SingularBackbone if K (reduced) has a null vector: K⁻¹(K z) must give back z."""
+def _mechanism_check(K, solver: _Solver, X_test: np.ndarray, z: np.ndarray, sysm, red: _Reduced, kbar: float,
+                     loads: np.ndarray | None = None, found: list | None = None):  # fmt: skip
+    """Raise SingularBackbone if K (reduced) has a null vector that the loads see: K⁻¹(K z) must give back z.
+
+    A null vector m orthogonal to every load column (|mᵀ K_ue| at round-off) cannot change C:
+    it is a mechanism that no strain excites, e.g. the sideways rolling of a straight chain of
+    two 2-contact grains.  With ``loads`` and ``found`` given, such a vector (unit norm) is
+    appended to ``found`` instead of raising, and the caller projects it out of its fields.
+    """
     dz = X_test - z
+    if found:
+        Mf = np.column_stack(found)
+        dz = dz - Mf @ (Mf.T @ dz)
     rel = np.linalg.norm(dz) / np.linalg.norm(z)
     if rel < 1e-4:
         return rel
@@ -968,8 +993,48 @@ def _mechanism_check(K, solver: _Solver, X_test: np.ndarray, z: np.ndarray, sysm
     # many orders above (≳ 1e-8 <K_N>, notes §5.3)
     if rq > 1e-10:
         return rel  # inaccurate solve of a soft but stable network
-    _raise_mechanism(red.Q @ dz, sysm, f"randomised solve off by {rel:.1e}, Rayleigh quotient {rq:.1e} <K_N>")
+    why = f"randomised solve off by {rel:.1e}, Rayleigh quotient {rq:.1e} <K_N>"
+    if loads is not None and found is not None:
+        m = dz / np.linalg.norm(dz)
+        coupling = np.abs(m @ loads) / np.maximum(np.linalg.norm(loads, axis=0), 1e-300)
+        if float(coupling.max()) < 1e-8:
+            found.append(m)
+            return rel
+        why += f", coupling to the loads {float(coupling.max()):.1e}"
+    _raise_mechanism(red.Q @ dz, sysm, why)
     return rel
+
+
+def _collect_unloaded(K, slv: _Solver, sysm, red: _Reduced, kbar: float, loads: np.ndarray, found: list, rng,
+                      block: int = 8, max_vectors: int = 512) -> None:  # fmt: skip
+    """Complete ``found`` to the whole null space that the loads do not see (blocks of randomised solves).
+
+    Each round solves K X = K Z for ``block`` random columns; what X − Z keeps outside the known
+    vectors spans further null vectors.  Each is checked as in :func:`_mechanism_check`.
+    """
+    nz = K.shape[0]
+    while len(found) < max_vectors:
+        Z = rng.standard_normal((nz, block))
+        D = slv.solve(K @ Z) - Z
+        Mf = np.column_stack(found)
+        D -= Mf @ (Mf.T @ D)
+        U, sv, _ = np.linalg.svd(D, full_matrices=False)
+        new = 0
+        for u, sval in zip(U.T, sv, strict=True):
+            if sval < 1e-4 * math.sqrt(nz):
+                break
+            rq = float(u @ (K @ u)) / kbar
+            if rq > 1e-10:
+                continue  # an inaccurate solve of a soft, stable direction
+            coupling = float((np.abs(u @ loads) / np.maximum(np.linalg.norm(loads, axis=0), 1e-300)).max())
+            if coupling >= 1e-8:
+                _raise_mechanism(red.Q @ u, sysm, f"Rayleigh quotient {rq:.1e} <K_N>, coupling to the loads "
+                                 f"{coupling:.1e}")  # fmt: skip
+            u = u - np.column_stack(found) @ (np.column_stack(found).T @ u)
+            found.append(u / np.linalg.norm(u))
+            new += 1
+        if new == 0:
+            return
 
 
 def _raise_mechanism(v_full: np.ndarray, sysm: StiffnessSystem, why: str):
@@ -1088,7 +1153,8 @@ def moduli(
       over the three (q,−q,0) stress increments), ``Delta2_shear`` (pure shear stresses).
     * ``VP``, ``VS``: wave speeds (§VI) with ρ = Φρ_s (m/s); ``b_r``, ``g_r`` (eq. 25).
     * ``n_backbone`` (non-rattlers), ``n_floppy`` (floppy modes removed: one per
-      2-contact grain; in A00 mode the 3n' rotations), ``n_contacts``,
+      2-contact grain; in A00 mode the 3n' rotations; plus any null vector that
+      no load excites, found by the randomised check and projected out), ``n_contacts``,
       ``solver``, ``seconds`` (wall time of this call), ``pressure`` (Pa),
       ``kappa``, ``phi``, ``imbalance`` (see :func:`equilibrium_imbalance`),
       ``options``.
@@ -1137,11 +1203,15 @@ def moduli(
             # the mode (and the grains it moves); if it finds none, name the failing pivot's grain
             slv = _CholmodSolver(red.K, red.groups, beta=1e-12 * kbar)
             z = np.random.default_rng(seed).standard_normal(red.K.shape[0])
-            _mechanism_check(red.K, slv, slv.solve(red.K @ z), z, sysm, red, kbar)
-            v = np.zeros(sysm.ndof)
-            if exc.column is not None and exc.column < red.Q.shape[1]:
-                v = np.asarray(red.Q[:, exc.column].todense()).ravel()
-            _raise_mechanism(v, sysm, f"Cholesky factorisation failed: {exc}")
+            probe: list = []
+            _mechanism_check(red.K, slv, slv.solve(red.K @ z), z, sysm, red, kbar, red.K_ue, probe)
+            if not probe:
+                v = np.zeros(sysm.ndof)
+                if exc.column is not None and exc.column < red.Q.shape[1]:
+                    v = np.asarray(red.Q[:, exc.column].todense()).ravel()
+                _raise_mechanism(v, sysm, f"Cholesky factorisation failed: {exc}")
+            # only mechanisms that no load excites: the shifted factor, refined on the range of K
+            slv = _Refined(slv, red.K)
     else:
         slv_name = "cholmod" if (solver == "auto" and HAVE_CHOLMOD) else ("cg" if solver == "auto" else solver)
         slv = _GMRESSolver(red.K, red.groups, slv_name, red.K_pre)
@@ -1150,7 +1220,22 @@ def moduli(
     rhs = np.column_stack([red.K_ue, red.K @ z])
     sol = slv.solve(rhs)
     X = sol[:, :6]
-    _mechanism_check(red.K, slv, sol[:, 6], z, sysm, red, kbar)
+    unloaded: list = []  # null vectors that no load excites (see _mechanism_check)
+    loads = red.K_ue if sysm.symmetric else None
+    _mechanism_check(red.K, slv, sol[:, 6], z, sysm, red, kbar, loads, unloaded)
+    if unloaded:
+        _collect_unloaded(red.K, slv, sysm, red, kbar, loads, unloaded, rng)
+        Mu = np.column_stack(unloaded)
+        Mu, _ = np.linalg.qr(Mu)
+        X = X - Mu @ (Mu.T @ X)
+        unloaded = list(Mu.T)
+        warnings.warn(
+            f"the backbone has {len(unloaded)} mechanism(s) besides the known floppy modes, orthogonal to every "
+            "load (a straight chain of 2-contact grains, say): they cannot change C and were projected out "
+            "of the displacement fields",
+            RuntimeWarning,
+            stacklevel=2,
+        )
     vol = sysm.volume
     if sysm.symmetric:
         # energy form: exact to second order in the error of X (App. D)
@@ -1237,6 +1322,7 @@ def moduli(
         Us = (U_full @ S).reshape(sysm.n_backbone, sysm.nd, 6)[:, :3, :]
         fields_out[:, sysm.backbone, :] = np.transpose(Us, (2, 0, 1))
     n_floppy = int(sysm.floppy_grain.size) if sysm.rotations else 3 * sysm.n_backbone
+    n_floppy += len(unloaded)
     solver_name = slv.name
     return ModuliResult(
         C=C,
