@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import warnings
 from pathlib import Path
 
@@ -31,9 +32,10 @@ def one(path: Path) -> dict:
         warnings.simplefilter("ignore")
         r = analyse(p, series=p.meta.get("series"))
         eq = Simulation(p.copy(), CellControl.isotropic(r["pressure"])).equilibrium()
+    vals = {k: (math.nan if r[k] is None else float(r[k])) for k in KEYS}
     return {"state": path.name, "series": r.get("series"), "n": p.n, "pressure": r["pressure"],
             "equilibrated": bool(eq.ok), "ratios": {k: float(v) for k, v in eq.ratios.items()},
-            "n_sliding": int(r["n_sliding"]), **{k: float(r[k]) for k in KEYS}}  # fmt: skip
+            "n_sliding": int(r["n_sliding"]), **vals}  # fmt: skip
 
 
 def main() -> None:
