@@ -1,7 +1,7 @@
 """Issue 3, items 1 and 2 on saved states: the state variables by series, mean ± s.d., and equilibrium.
 
 For every ``.h5`` state given (files or folders), ``analyse`` gives Φ, z, z*, x₀, x₂ and H/[6n(1−x₀)];
-the engine's criteria (``Simulation.equilibrium``, at the state's own pressure) say whether it is
+the engine's criteria (``equilibrium_report``, at the state's own pressure) say whether it is
 equilibrated, and ``n_sliding`` counts contacts exactly at ‖T‖ = μN.  States are grouped by series and
 rounded pressure, and each group is printed as mean ± s.d. with its sample count.
 
@@ -20,7 +20,7 @@ import numpy as np
 
 from beadpack.analysis import analyse
 from beadpack.cell import CellControl
-from beadpack.dynamics import Simulation
+from beadpack.equilibrium import equilibrium_report
 from beadpack.io import load_packing
 
 KEYS = ("phi", "z", "z_star", "x0", "x2", "H_per_dof", "mobilized_fraction")
@@ -31,7 +31,7 @@ def one(path: Path) -> dict:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         r = analyse(p, series=p.meta.get("series"))
-        eq = Simulation(p.copy(), CellControl.isotropic(r["pressure"])).equilibrium()
+        eq = equilibrium_report(p, CellControl.isotropic(r["pressure"]))
     vals = {k: (math.nan if r[k] is None else float(r[k])) for k in KEYS}
     return {"state": path.name, "series": r.get("series"), "n": p.n, "pressure": r["pressure"],
             "equilibrated": bool(eq.ok), "ratios": {k: float(v) for k, v in eq.ratios.items()},

@@ -996,11 +996,11 @@ def _mechanism_check(K, solver: _Solver, X_test: np.ndarray, z: np.ndarray, sysm
     why = f"randomised solve off by {rel:.1e}, Rayleigh quotient {rq:.1e} <K_N>"
     if loads is not None and found is not None:
         m = dz / np.linalg.norm(dz)
-        coupling = np.abs(m @ loads) / np.maximum(np.linalg.norm(loads, axis=0), 1e-300)
-        if float(coupling.max()) < 1e-8:
+        coupling = _load_coupling(m, loads)
+        if coupling < 1e-8:
             found.append(m)
             return rel
-        why += f", coupling to the loads {float(coupling.max()):.1e}"
+        why += f", coupling to the loads {coupling:.1e}"
     _raise_mechanism(red.Q @ dz, sysm, why)
     return rel
 
@@ -1018,6 +1018,7 @@ def _collect_unloaded(K, slv: _Solver, sysm, red: _Reduced, kbar: float, loads: 
         D = slv.solve(K @ Z) - Z
         Mf = np.column_stack(found)
         D -= Mf @ (Mf.T @ D)
+        # the left singular vectors are orthonormal and orthogonal to ``found`` already
         U, sv, _ = np.linalg.svd(D, full_matrices=False)
         new = 0
         for u, sval in zip(U.T, sv, strict=True):
@@ -1026,15 +1027,19 @@ def _collect_unloaded(K, slv: _Solver, sysm, red: _Reduced, kbar: float, loads: 
             rq = float(u @ (K @ u)) / kbar
             if rq > 1e-10:
                 continue  # an inaccurate solve of a soft, stable direction
-            coupling = float((np.abs(u @ loads) / np.maximum(np.linalg.norm(loads, axis=0), 1e-300)).max())
+            coupling = _load_coupling(u, loads)
             if coupling >= 1e-8:
                 _raise_mechanism(red.Q @ u, sysm, f"Rayleigh quotient {rq:.1e} <K_N>, coupling to the loads "
                                  f"{coupling:.1e}")  # fmt: skip
-            u = u - np.column_stack(found) @ (np.column_stack(found).T @ u)
-            found.append(u / np.linalg.norm(u))
+            found.append(u)
             new += 1
         if new == 0:
             return
+
+
+def _load_coupling(m: np.ndarray, loads: np.ndarray) -> float:
+    """Largest |mᵀ b| / ‖b‖ over the load columns b, for a unit vector m."""
+    return float((np.abs(m @ loads) / np.maximum(np.linalg.norm(loads, axis=0), 1e-300)).max())
 
 
 def _raise_mechanism(v_full: np.ndarray, sysm: StiffnessSystem, why: str):
@@ -1225,10 +1230,8 @@ def moduli(
     _mechanism_check(red.K, slv, sol[:, 6], z, sysm, red, kbar, loads, unloaded)
     if unloaded:
         _collect_unloaded(red.K, slv, sysm, red, kbar, loads, unloaded, rng)
-        Mu = np.column_stack(unloaded)
-        Mu, _ = np.linalg.qr(Mu)
+        Mu = np.column_stack(unloaded)  # orthonormal (see _collect_unloaded)
         X = X - Mu @ (Mu.T @ X)
-        unloaded = list(Mu.T)
         warnings.warn(
             f"the backbone has {len(unloaded)} mechanism(s) besides the known floppy modes, orthogonal to every "
             "load (a straight chain of 2-contact grains, say): they cannot change C and were projected out "

@@ -117,6 +117,8 @@ GAS_INERTIA = 1e-2
 FAST_CUNDALL = 0.7
 #: default inertia number of quasistatic stages (§VII: I ≤ 1e-4; 1e-5 for fragile states)
 QUASISTATIC_INERTIA = 1e-4
+#: factor on the criteria of the loose stages (a jammed network, before its final settling)
+LOOSE_FACTOR = 100.0
 
 
 @dataclass
@@ -210,7 +212,7 @@ def compress_gas(
     cundall: float = FAST_CUNDALL,
     max_steps: int = 3_000_000,
     minimize: bool | None = None,
-    pre_factor: float = 100.0,
+    pre_factor: float = LOOSE_FACTOR,
     final: bool = True,
     final_cundall: float | None = None,
     progress: bool = False,
@@ -297,7 +299,7 @@ def compress_to(
     ctl = CellControl.isotropic(pressure, inertia=inertia)
     name = f"compress to {pressure:g} Pa"
     if p.law.mu == 0.0:
-        loose = EquilibriumCriteria().scaled(100.0)
+        loose = EquilibriumCriteria().scaled(LOOSE_FACTOR)
         rep = equilibrate(p, ctl, name=name, cundall=cundall, max_steps=max_steps, criteria=loose, progress=progress)
         return rep.then(_minimise_and_check(p, pressure, ctl, cundall, max_steps, progress))
     rep = equilibrate(p, ctl, name=name, cundall=cundall, max_steps=max_steps, progress=progress)
@@ -419,7 +421,7 @@ def vibrate(p: Packing, pressure: float, recipe: CRecipe, *, seed: int = 0, cund
     reports.append(
         equilibrate(
             p, CellControl.isotropic(pressure, inertia=recipe.inertia), name="vibrate: recompress", cundall=0.0,
-            criteria=EquilibriumCriteria().scaled(100.0), progress=progress,
+            criteria=EquilibriumCriteria().scaled(LOOSE_FACTOR), progress=progress,
         )  # fmt: skip
     )
     reports.append(
