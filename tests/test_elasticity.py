@@ -12,12 +12,12 @@ import scipy.sparse as sp
 
 from beadpack import elasticity as el
 from beadpack.contact import ContactLaw, hertz_force
-from beadpack.elasticity import HAVE_CHOLMOD, assemble, moduli, rotate_voigt_stiffness, spectrum
+from beadpack.elasticity import HAVE_CHOLMOD, HAVE_PYAMG, assemble, moduli, rotate_voigt_stiffness, spectrum
 from beadpack.errors import NotEquilibrated, ParameterError, SingularBackbone
 from beadpack.lattice import _newton_polish, add_tangential_self_stress, fcc, relaxed_random, simple_cubic
 from beadpack.material import GLASS
 
-SOLVERS = ["cg"] + (["cholmod"] if HAVE_CHOLMOD else [])
+SOLVERS = ["cg"] + (["amg"] if HAVE_PYAMG else []) + (["cholmod"] if HAVE_CHOLMOD else [])
 
 
 def lattice_stiffnesses(p):
@@ -175,6 +175,41 @@ def test_cholmod_and_cg_agree(rand_t):
     assert a.solver == "cholmod" and b.solver == "cg"
     assert np.allclose(a.C, b.C, rtol=0, atol=1e-8 * np.abs(a.C).max())
     assert a.Delta2_iso == pytest.approx(b.Delta2_iso, rel=1e-6)
+
+
+@pytest.mark.skipif(not HAVE_PYAMG, reason="pyamg not installed")
+@pytest.mark.parametrize("frictionless", [False, True])
+def test_amg_and_cg_agree(rand_t, frictionless):
+    # the AMG-preconditioned CG (large packings) against block-Jacobi CG, with and without rotations
+    a = moduli(rand_t, solver="cg", frictionless=frictionless)
+    b = moduli(rand_t, solver="amg", frictionless=frictionless)
+    assert b.solver == "amg-cg" and len(b.extra["solver_info"]["levels"]) >= 2
+    assert np.allclose(a.C, b.C, rtol=0, atol=1e-8 * np.abs(a.C).max())
+    assert a.Delta2_dev == pytest.approx(b.Delta2_dev, rel=1e-5)
+    # far fewer iterations than the one-level preconditioner
+    assert max(b.extra["solver_info"]["iterations"]) < max(a.extra["solver_info"]["iterations"])
+
+
+@pytest.mark.skipif(not HAVE_PYAMG, reason="pyamg not installed")
+def test_rigid_body_modes_are_null_vectors_of_K(rand_t):
+    # the AMG coarse spaces: rigid translations and rotations (grains turning with the cluster) of a
+    # cluster cost no energy, so K·B vanishes on grains whose contacts all lie inside it
+    from beadpack.multigrid import rigid_body_modes
+
+    sysm = assemble(rand_t)
+    b = sysm.backbone
+    B = rigid_body_modes(rand_t.pos[b], rand_t.radius[b], rotations=True)
+    KB = sysm.K_uu @ B
+    # translations: exact null vectors of the periodic network
+    assert np.abs(KB[:, :3]).max() < 1e-10 * np.abs(sysm.K_uu).max()
+    # rotations: only the contacts that cross the periodic boundary see a jump
+    c = sysm.contacts
+    crossing = np.abs(rand_t.pos[c.i] - rand_t.pos[c.j]).max(axis=1) > 0.5 * rand_t.L.min()
+    inner = np.ones(b.size, bool)
+    inner[sysm.grain_index[c.i[crossing]]] = inner[sysm.grain_index[c.j[crossing]]] = False
+    rows = (6 * np.flatnonzero(inner)[:, None] + np.arange(6)).ravel()
+    assert inner.sum() > 10
+    assert np.abs(KB[rows, 3:]).max() < 1e-8 * np.abs(sysm.K_uu).max() * rand_t.L.max()
 
 
 def test_translation_invariance(rand_t):

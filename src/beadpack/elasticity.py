@@ -65,6 +65,7 @@ import scipy.sparse.linalg as spla
 
 from .analysis import rattlers
 from .errors import NotEquilibrated, ParameterError, SingularBackbone, check_range
+from .multigrid import HAVE_PYAMG, AMGPreconditioner, _Csr, rigid_body_modes
 from .state import Contacts, Packing
 
 try:  # optional fast path
@@ -79,6 +80,7 @@ except ImportError:  # pragma: no cover - depends on the environment
 
 __all__ = [
     "HAVE_CHOLMOD",
+    "HAVE_PYAMG",
     "VOIGT_LABELS",
     "ModuliResult",
     "Spectrum",
@@ -641,30 +643,39 @@ class _BlockCG(_Solver):
 
     name = "cg"
 
-    def __init__(self, K: sp.csr_matrix, groups: np.ndarray, rtol: float = 1e-9, maxiter: int | None = None):
+    def __init__(self, K: sp.csr_matrix, groups: np.ndarray, rtol: float = 1e-9, maxiter: int | None = None,
+                 preconditioner=None, name: str = "cg"):  # fmt: skip
         self.K = K.tocsr()
         self.rtol = rtol
         self.maxiter = maxiter or max(2000, 4 * K.shape[0])
-        self.M = _block_jacobi(self.K, groups)
+        self.name = name
         self.info = {"iterations": []}
+        if preconditioner is None:
+            Mj = _block_jacobi(self.K, groups)
+            self.M = lambda R: Mj @ R
+            self.Kmul = lambda P: self.K @ P
+        else:
+            Kc = _Csr(self.K)  # threaded product, all right-hand sides in one pass
+            self.M, self.Kmul = preconditioner, lambda P: Kc @ P
+            self.info.update({k: v for k, v in preconditioner.info.items()})
 
     def solve(self, B):
         B = np.asarray(B, float)
         vec = B.ndim == 1
         if vec:
             B = B[:, None]
-        K, M = self.K, self.M
+        M = self.M
         X = np.zeros_like(B)
         R = B.copy()
         bn = np.linalg.norm(B, axis=0)
         bn[bn == 0] = 1.0
-        Z = M @ R
+        Z = M(R)
         P = Z.copy()
         rz = np.einsum("ij,ij->j", R, Z)
         it = 0
         while it < self.maxiter:
             it += 1
-            KP = K @ P
+            KP = self.Kmul(P)
             pkp = np.einsum("ij,ij->j", P, KP)
             alpha = np.where(pkp > 0, rz / np.where(pkp > 0, pkp, 1.0), 0.0)
             X += alpha * P
@@ -672,7 +683,7 @@ class _BlockCG(_Solver):
             rn = np.linalg.norm(R, axis=0) / bn
             if rn.max() <= self.rtol:
                 break
-            Z = M @ R
+            Z = M(R)
             rz_new = np.einsum("ij,ij->j", R, Z)
             beta = np.where(rz > 0, rz_new / np.where(rz > 0, rz, 1.0), 0.0)
             P = Z + beta * P
@@ -723,9 +734,10 @@ def _block_jacobi(K: sp.csr_matrix, groups: np.ndarray) -> sp.csr_matrix:
 class _GMRESSolver(_Solver):
     """Non-symmetric grain block (geometric stiffness): GMRES preconditioned by the constitutive block K⁽¹⁾."""
 
-    def __init__(self, K: sp.csr_matrix, groups: np.ndarray, base: str, pre: sp.csr_matrix, rtol: float = 1e-12):
+    def __init__(self, K: sp.csr_matrix, groups: np.ndarray, base: str, pre: sp.csr_matrix, rtol: float = 1e-12,
+                 near_null: np.ndarray | None = None):  # fmt: skip
         self.K = K.tocsr()
-        self.inner = _make_solver(pre, groups, base)
+        self.inner = _make_solver(pre, groups, base, near_null=near_null)
         self.name = f"gmres+{self.inner.name}"
         self.rtol = rtol
         self.info = {"inner": self.inner.info}
@@ -745,16 +757,43 @@ class _GMRESSolver(_Solver):
         return X[:, 0] if vec else X
 
 
-def _make_solver(K: sp.csr_matrix, groups: np.ndarray, solver: str) -> _Solver:
+SOLVERS = ("auto", "cholmod", "cg", "amg")
+
+
+def _near_null(packing: Packing, sysm: StiffnessSystem, red: _Reduced) -> np.ndarray:
+    """Rigid-body motions of the backbone in the reduced DOFs (the AMG coarse spaces)."""
+    b = sysm.backbone
+    return np.asarray(red.Q.T @ rigid_body_modes(packing.pos[b], packing.radius[b], sysm.rotations))
+
+
+#: reduced DOFs above which "auto" prefers AMG-preconditioned CG to the Cholesky factor
+#: (the factor's cost grows as ndof², the AMG solve's as ndof: measured 1.0 s against
+#: 1.4 s at n = 4000, 41 s against ≈ 10 s at n = 32 000)
+AMG_MIN_DOF = 60_000
+#: relative residual of the AMG-preconditioned CG: C is variational (error quadratic in the
+#: solve error), measured 1e-11 relative to a 1e-12 solve on n = 4000 D at 1e-6
+AMG_RTOL = 1e-7
+
+
+def _make_solver(K: sp.csr_matrix, groups: np.ndarray, solver: str, near_null: np.ndarray | None = None) -> _Solver:
     if solver == "auto":
-        solver = "cholmod" if HAVE_CHOLMOD else "cg"
+        big = K.shape[0] >= AMG_MIN_DOF and HAVE_PYAMG and near_null is not None
+        solver = "amg" if big else ("cholmod" if HAVE_CHOLMOD else ("amg" if HAVE_PYAMG and near_null is not None
+                                                                    else "cg"))  # fmt: skip
     if solver == "cholmod":
         if not HAVE_CHOLMOD:
             raise ParameterError("solver = 'cholmod' needs scikit-sparse (pip install 'scikit-sparse<0.5')")
         return _CholmodSolver(K, groups)
     if solver == "cg":
         return _BlockCG(K, groups)
-    raise ParameterError(f"solver = {solver!r} is not one of ['auto', 'cholmod', 'cg']")
+    if solver == "amg":
+        if not HAVE_PYAMG:
+            raise ParameterError("solver = 'amg' needs pyamg (pip install 'beadpack[fast]')")
+        if near_null is None:
+            raise ParameterError("solver = 'amg' needs the rigid-body modes of the grains (near_null)")
+        return _BlockCG(K, groups, rtol=AMG_RTOL, maxiter=3000, preconditioner=AMGPreconditioner(K, near_null),
+                        name="amg-cg")  # fmt: skip
+    raise ParameterError(f"solver = {solver!r} is not one of ['auto', 'cholmod', 'cg', 'amg']")
 
 
 # ---------------------------------------------------------------------------
@@ -997,6 +1036,9 @@ def _mechanism_check(K, solver: _Solver, X_test: np.ndarray, z: np.ndarray, sysm
     if loads is not None and found is not None:
         m = dz / np.linalg.norm(dz)
         coupling = _load_coupling(m, loads)
+        if coupling >= 1e-8:
+            m = _purify(K, solver, m, found, kbar)
+            coupling = _load_coupling(m, loads)
         if coupling < 1e-8:
             found.append(m)
             return rel
@@ -1029,12 +1071,34 @@ def _collect_unloaded(K, slv: _Solver, sysm, red: _Reduced, kbar: float, loads: 
                 continue  # an inaccurate solve of a soft, stable direction
             coupling = _load_coupling(u, loads)
             if coupling >= 1e-8:
+                u = _purify(K, slv, u, found, kbar)
+                coupling = _load_coupling(u, loads)
+            if coupling >= 1e-8:
                 _raise_mechanism(red.Q @ u, sysm, f"Rayleigh quotient {rq:.1e} <K_N>, coupling to the loads "
                                  f"{coupling:.1e}")  # fmt: skip
             found.append(u)
             new += 1
         if new == 0:
             return
+
+
+def _purify(K, slv: _Solver, m: np.ndarray, found: list, kbar: float) -> np.ndarray:
+    """Unit null-space part of a unit near-null vector: m − K⁺(K m), orthogonal to ``found``.
+
+    An iterative solve leaves its error (tiny, but in soft directions that the loads do
+    see) in m ∝ X − z; one more solve removes that range component to second order.
+    """
+    r = K @ m
+    if np.linalg.norm(r) <= 1e-13 * kbar:
+        return m  # null to round-off already
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        v = m - slv.solve(r)
+    if found:
+        Mf = np.column_stack(found)
+        v = v - Mf @ (Mf.T @ v)
+    nv = np.linalg.norm(v)
+    return v / nv if np.isfinite(nv) and nv > 0.5 else m
 
 
 def _load_coupling(m: np.ndarray, loads: np.ndarray) -> float:
@@ -1120,7 +1184,9 @@ def moduli(
     App. B, see :func:`_geometric_blocks`), ``strict`` (raise
     :class:`NotEquilibrated` instead of warning when ``max |net force|`` or
     ``max |net torque|`` exceed ``eq_tol`` × the mean contact force),
-    ``solver`` (``"auto"``, ``"cholmod"``, ``"cg"``), ``null_space``
+    ``solver`` (``"auto"``, ``"cholmod"``, ``"cg"``, ``"amg"``; auto takes CHOLMOD
+    below :data:`AMG_MIN_DOF` reduced DOFs and AMG-preconditioned CG above, when
+    the extras are installed, else block-Jacobi CG), ``null_space``
     (``"eliminate"`` or ``"penalty"``).
 
     Keys of :meth:`ModuliResult.to_dict` (SI units; moduli in Pa):
@@ -1174,6 +1240,8 @@ def moduli(
     t0 = time.perf_counter()
     if packing.n < 2:
         raise ParameterError(f"packing has {packing.n} grains; at least 2 are needed")
+    if solver not in SOLVERS:
+        raise ParameterError(f"solver = {solver!r} is not one of {list(SOLVERS)}")
     c_all = packing.contacts()
     ratt = rattlers(c_all, packing.n, frictional=not frictionless)
     imb = equilibrium_imbalance(packing, c_all, ratt)
@@ -1200,9 +1268,8 @@ def moduli(
     red = _reduce(sysm, null_space)
     kbar = sysm.mean_KN
     if sysm.symmetric:
-        slv_name = solver
         try:
-            slv = _make_solver(red.K, red.groups, solver)
+            slv = _make_solver(red.K, red.groups, solver, near_null=_near_null(packing, sysm, red))
         except _FactorFailure as exc:
             # a null vector: factorise with a tiny shift, so that the randomised solve below exposes
             # the mode (and the grains it moves); if it finds none, name the failing pivot's grain
@@ -1218,8 +1285,7 @@ def moduli(
             # only mechanisms that no load excites: the shifted factor, refined on the range of K
             slv = _Refined(slv, red.K)
     else:
-        slv_name = "cholmod" if (solver == "auto" and HAVE_CHOLMOD) else ("cg" if solver == "auto" else solver)
-        slv = _GMRESSolver(red.K, red.groups, slv_name, red.K_pre)
+        slv = _GMRESSolver(red.K, red.groups, solver, red.K_pre, near_null=_near_null(packing, sysm, red))
     rng = np.random.default_rng(seed)
     z = rng.standard_normal(red.K.shape[0])
     rhs = np.column_stack([red.K_ue, red.K @ z])

@@ -1,0 +1,171 @@
+"""Algebraic multigrid preconditioner for the grain stiffness block K (eq. 14).
+
+Large packings (n ≳ 10 000) make the sparse Cholesky factor of K expensive: the
+periodic cell's top separator couples thousands of DOFs densely (measured for
+n = 32 000: 2.2e12 flops, 41 s on one core).  Smoothed-aggregation AMG
+(pyamg, Vaněk–Mandel–Brezina) builds a hierarchy whose coarse spaces contain
+the rigid-body motions of grain clusters (3 translations, 3 rotations with
+the grains' own rotations following, Δθ_i = ω), the near-null space of a
+contact network.  pyamg does the setup; the V-cycle here runs all
+right-hand sides at once (one pass over each matrix for every load case), with
+symmetric Gauss–Seidel smoothing, so that it is a symmetric positive
+preconditioner for the block CG of :mod:`beadpack.elasticity`.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numba as nb
+import numpy as np
+import scipy.sparse as sp
+
+try:  # optional extra: pip install "beadpack[fast]"
+    import pyamg
+
+    HAVE_PYAMG = True
+except ImportError:  # pragma: no cover - depends on the environment
+    pyamg = None
+    HAVE_PYAMG = False
+
+
+@nb.njit(cache=True, parallel=True)
+def _spmm(indptr, indices, data, X, out):  # pragma: no cover - compiled
+    """out = A X for CSR A and a row-major dense X (n, k)."""
+    n, k = out.shape
+    for i in nb.prange(n):
+        for c in range(k):
+            out[i, c] = 0.0
+        for p in range(indptr[i], indptr[i + 1]):
+            a = data[p]
+            j = indices[p]
+            for c in range(k):
+                out[i, c] += a * X[j, c]
+
+
+@nb.njit(cache=True)
+def _gauss_seidel(indptr, indices, data, inv_diag, X, B, forward):  # pragma: no cover - compiled
+    """One Gauss–Seidel sweep on A X = B, in place, rows in order (forward) or reversed."""
+    n, k = X.shape
+    s = np.empty(k, X.dtype)
+    for t in range(n):
+        i = t if forward else n - 1 - t
+        for c in range(k):
+            s[c] = B[i, c]
+        for p in range(indptr[i], indptr[i + 1]):
+            a = data[p]
+            j = indices[p]
+            for c in range(k):
+                s[c] -= a * X[j, c]
+        d = inv_diag[i]
+        for c in range(k):
+            X[i, c] += s[c] * d
+
+
+class _Csr:
+    """A CSR matrix split into the arrays the kernels take."""
+
+    def __init__(self, A: sp.spmatrix, dtype=np.float64):
+        A = sp.csr_matrix(A)
+        A.sort_indices()
+        self.shape = A.shape
+        self.indptr = A.indptr.astype(np.int64)
+        self.indices = A.indices.astype(np.int32 if A.shape[1] < 2**31 else np.int64)
+        self.data = A.data.astype(dtype)
+
+    def __matmul__(self, X: np.ndarray) -> np.ndarray:
+        X = np.ascontiguousarray(X, dtype=self.data.dtype)
+        out = np.empty((self.shape[0], X.shape[1]), dtype=self.data.dtype)
+        _spmm(self.indptr, self.indices, self.data, X, out)
+        return out
+
+
+def rigid_body_modes(pos: np.ndarray, radius: np.ndarray, rotations: bool) -> np.ndarray:
+    """(nd·n, 6) rigid motions of the grains: translations, then rotations ω about the centroid.
+
+    A rotation moves grain i by ω × (r_i − r̄) and turns it by ω; the rotation DOF is
+    R_i Δθ_i (a length), as in :func:`beadpack.elasticity.rigidity_matrix`.  Columns are
+    scaled to the mean radius so that all six have comparable norms.
+    """
+    n = pos.shape[0]
+    nd = 6 if rotations else 3
+    a = float(np.mean(radius)) if n else 1.0
+    r = pos - pos.mean(axis=0)
+    B = np.zeros((n, nd, 6))
+    for ax in range(3):
+        w = np.zeros(3)
+        w[ax] = 1.0
+        B[:, ax, ax] = 1.0
+        B[:, :3, 3 + ax] = np.cross(w[None, :], r) / a
+        if rotations:
+            B[:, 3:, 3 + ax] = radius[:, None] * w[None, :] / a
+    return B.reshape(n * nd, 6)
+
+
+class AMGPreconditioner:
+    """Symmetric V-cycle of a smoothed-aggregation hierarchy, for many right-hand sides at once.
+
+    ``K`` symmetric positive semi-definite (its null vectors, if any, must lie in the
+    span of ``near_null`` or be orthogonal to the right-hand sides), ``near_null``
+    (ndof, m) the rigid-body modes.  The coarsest level is solved with a
+    pseudo-inverse, so exact null vectors there are harmless.
+    """
+
+    def __init__(
+        self,
+        K: sp.csr_matrix,
+        near_null: np.ndarray,
+        *,
+        max_coarse: int = 100,
+        sweeps: int = 2,
+        dtype=np.float64,
+        **amg_options,
+    ):
+        if not HAVE_PYAMG:
+            raise ImportError("the AMG solver needs pyamg (pip install 'beadpack[fast]')")
+        t = time.perf_counter()
+        ml = pyamg.smoothed_aggregation_solver(
+            sp.csr_matrix(K),
+            B=np.asarray(near_null, float),
+            symmetry="symmetric",
+            max_coarse=max_coarse,
+            **({"strength": ("symmetric", {"theta": 0.0}), "smooth": None} | amg_options),  # fmt: skip
+            keep=False,
+            coarse_solver="jacobi",  # unused: the cycle below has its own coarse solve
+        )
+        self.sweeps = sweeps
+        self.A, self.P, self.R, self.inv_diag = [], [], [], []
+        for lev in ml.levels[:-1]:
+            A = _Csr(lev.A, dtype)
+            d = sp.csr_matrix(lev.A).diagonal()
+            self.A.append(A)
+            self.inv_diag.append(np.where(d > 0, 1.0 / np.where(d > 0, d, 1.0), 0.0).astype(dtype))
+            self.P.append(_Csr(lev.P, dtype))
+            self.R.append(_Csr(sp.csr_matrix(lev.P).T, dtype))
+        Ac = sp.csr_matrix(ml.levels[-1].A).toarray()
+        self.coarse = np.linalg.pinv(0.5 * (Ac + Ac.T), hermitian=True).astype(dtype)
+        self.dtype = dtype
+        self.info = {
+            "setup_s": time.perf_counter() - t,
+            "levels": [int(lv.A.shape[0]) for lv in ml.levels],
+            "operator_complexity": float(ml.operator_complexity()),
+        }
+
+    def _cycle(self, level: int, B: np.ndarray) -> np.ndarray:
+        if level == len(self.A):
+            return self.coarse @ B
+        A = self.A[level]
+        X = np.zeros_like(B)
+        for _ in range(self.sweeps):
+            _gauss_seidel(A.indptr, A.indices, A.data, self.inv_diag[level], X, B, True)
+        Rr = self.R[level] @ (B - A @ X)
+        X += self.P[level] @ self._cycle(level + 1, Rr)
+        for _ in range(self.sweeps):
+            _gauss_seidel(A.indptr, A.indices, A.data, self.inv_diag[level], X, B, False)
+        return X
+
+    def __call__(self, B: np.ndarray) -> np.ndarray:
+        B = np.ascontiguousarray(B, dtype=self.dtype)
+        vec = B.ndim == 1
+        X = self._cycle(0, B[:, None] if vec else B).astype(np.float64)
+        return X[:, 0] if vec else X
