@@ -16,6 +16,7 @@ from beadpack.protocols import (
     prepare,
     release_sliding,
     run_cycle,
+    unload_sliding,
     vibrate,
 )
 
@@ -87,6 +88,36 @@ def test_vibration_keeps_density_and_loses_contacts(a_and_d):
     assert rc["n_sliding"] == 0
     s = np.diag(c.stress())
     assert np.all(np.abs(s - P) / P < 1e-4)
+
+
+def test_unload_sliding_leaves_no_contact_at_the_limit(a_and_d):
+    """The last resort of release_sliding: contacts at (or just past) μN are unloaded, equilibrium kept."""
+    from beadpack.analysis import sliding_count
+    from beadpack.cell import CellControl
+    from beadpack.contact import hertz_force
+    from beadpack.equilibrium import equilibrium_report
+
+    _, d = a_and_d
+    p = d.copy()
+    i, j = p.pair_i.astype(np.int64), p.pair_j.astype(np.int64)
+    h = p.radius[i] + p.radius[j] - np.linalg.norm(p.branch_vectors(i, j), axis=1)
+    rstar = p.radius[i] * p.radius[j] / (p.radius[i] + p.radius[j])
+    N = np.where(h > 0, hertz_force(np.maximum(h, 0.0), rstar, p.material.E_tilde), 0.0)
+    t = np.linalg.norm(p.tangential, axis=1)
+    ratio = np.where(N > 0, t / (0.3 * np.where(N > 0, N, 1.0)), 0.0)
+    top = np.argsort(ratio)[-6:]  # the most mobilised contacts, pushed onto the cone (one just past it)
+    target = np.full(6, 1.0)
+    target[0] = 1.0 + 1e-3
+    p.tangential[top] *= (target * 0.3 * N[top] / t[top])[:, None]
+    assert sliding_count(p.contacts(), 0.3) == 6
+    F0 = p.contacts().T.copy()
+    rep = unload_sliding(p, P)
+    assert sliding_count(p.contacts(), 0.3) == 0
+    assert equilibrium_report(p, CellControl.isotropic(P)).ok and rep.converged
+    assert any(s["name"] == "unload sliding contacts (6)" for s in p.meta["stages"])
+    if rep.steps == 0:  # criteria still met: only the six contacts changed
+        dT = np.linalg.norm(p.contacts().T - F0, axis=1)
+        assert np.count_nonzero(dT) == 6
 
 
 def test_cycle_resumes_and_refuses_foreign_folder(a_and_d, tmp_path):

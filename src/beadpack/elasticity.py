@@ -791,7 +791,7 @@ def _make_solver(K: sp.csr_matrix, groups: np.ndarray, solver: str, near_null: n
             raise ParameterError("solver = 'amg' needs pyamg (pip install 'beadpack[fast]')")
         if near_null is None:
             raise ParameterError("solver = 'amg' needs the rigid-body modes of the grains (near_null)")
-        return _BlockCG(K, groups, rtol=AMG_RTOL, maxiter=3000, preconditioner=AMGPreconditioner(K, near_null),
+        return _BlockCG(K, groups, rtol=AMG_RTOL, maxiter=3000, preconditioner=AMGPreconditioner(K, near_null, groups),
                         name="amg-cg")  # fmt: skip
     raise ParameterError(f"solver = {solver!r} is not one of ['auto', 'cholmod', 'cg', 'amg']")
 

@@ -8,7 +8,8 @@ the rigid-body motions of grain clusters (3 translations, 3 rotations with
 the grains' own rotations following, Δθ_i = ω), the near-null space of a
 contact network.  pyamg does the setup; the V-cycle here runs all
 right-hand sides at once (one pass over each matrix for every load case), with
-symmetric Gauss–Seidel smoothing, so that it is a symmetric positive
+symmetric multicolour Gauss–Seidel smoothing (parallel over the grains of one
+colour), so that it is a symmetric positive
 preconditioner for the block CG of :mod:`beadpack.elasticity`.
 """
 
@@ -43,23 +44,91 @@ def _spmm(indptr, indices, data, X, out):  # pragma: no cover - compiled
                 out[i, c] += a * X[j, c]
 
 
+@nb.njit(cache=True, parallel=True)
+def _gauss_seidel(indptr, indices, data, inv_diag, X, B, rows, group_ptr, colour_ptr, forward):  # pragma: no cover
+    """One multicolour block Gauss–Seidel sweep on A X = B, in place.
+
+    ``rows`` lists the rows by colour, then group (a grain's DOFs); ``group_ptr`` and
+    ``colour_ptr`` delimit the groups and the colours.  Groups of one colour share no
+    matrix entry, so they are relaxed in parallel; the backward sweep is the exact
+    reverse of the forward one, which makes the pair symmetric.
+    """
+    k = X.shape[1]
+    ncol = colour_ptr.size - 1
+    for cc in range(ncol):
+        col = cc if forward else ncol - 1 - cc
+        for g in nb.prange(colour_ptr[col], colour_ptr[col + 1]):
+            acc = np.empty(k, X.dtype)
+            m = group_ptr[g + 1] - group_ptr[g]
+            for tt in range(m):
+                i = rows[group_ptr[g] + tt] if forward else rows[group_ptr[g + 1] - 1 - tt]
+                for c in range(k):
+                    acc[c] = B[i, c]
+                for p in range(indptr[i], indptr[i + 1]):
+                    a = data[p]
+                    j = indices[p]
+                    for c in range(k):
+                        acc[c] -= a * X[j, c]
+                d = inv_diag[i]
+                for c in range(k):
+                    X[i, c] += acc[c] * d
+
+
 @nb.njit(cache=True)
-def _gauss_seidel(indptr, indices, data, inv_diag, X, B, forward):  # pragma: no cover - compiled
+def _gauss_seidel_natural(indptr, indices, data, inv_diag, X, B, forward):  # pragma: no cover - compiled
     """One Gauss–Seidel sweep on A X = B, in place, rows in order (forward) or reversed."""
     n, k = X.shape
-    s = np.empty(k, X.dtype)
+    acc = np.empty(k, X.dtype)
     for t in range(n):
         i = t if forward else n - 1 - t
         for c in range(k):
-            s[c] = B[i, c]
+            acc[c] = B[i, c]
         for p in range(indptr[i], indptr[i + 1]):
             a = data[p]
             j = indices[p]
             for c in range(k):
-                s[c] -= a * X[j, c]
+                acc[c] -= a * X[j, c]
         d = inv_diag[i]
         for c in range(k):
-            X[i, c] += s[c] * d
+            X[i, c] += acc[c] * d
+
+
+@nb.njit(cache=True)
+def _greedy_colouring(indptr, indices):  # pragma: no cover - compiled
+    """Smallest free colour for each vertex of a symmetric graph, in vertex order."""
+    n = indptr.size - 1
+    colour = -np.ones(n, np.int64)
+    mark = -np.ones(n + 1, np.int64)
+    for v in range(n):
+        for p in range(indptr[v], indptr[v + 1]):
+            u = indices[p]
+            if colour[u] >= 0:
+                mark[colour[u]] = v
+        c = 0
+        while mark[c] == v:
+            c += 1
+        colour[v] = c
+    return colour
+
+
+def colour_groups(A: sp.csr_matrix, groups: np.ndarray | None = None):
+    """(rows, group_ptr, colour_ptr) of a multicolour ordering of A's rows by ``groups``."""
+    n = A.shape[0]
+    groups = np.arange(n) if groups is None else np.asarray(groups, np.int64)
+    ng = int(groups.max()) + 1 if n else 0
+    S = sp.csr_matrix((np.ones(n), (groups, np.arange(n))), shape=(ng, n))
+    pattern = sp.csr_matrix((np.ones(A.nnz), A.indices, A.indptr), shape=A.shape)
+    Gg = (S @ pattern @ S.T).tocsr()
+    colour = _greedy_colouring(Gg.indptr.astype(np.int64), Gg.indices.astype(np.int64))
+    g_order = np.lexsort((np.arange(ng), colour))
+    rank = np.empty(ng, np.int64)
+    rank[g_order] = np.arange(ng)
+    rows = np.lexsort((np.arange(n), rank[groups])).astype(np.int64)
+    size = np.bincount(groups, minlength=ng)[g_order]
+    group_ptr = np.concatenate([[0], np.cumsum(size)]).astype(np.int64)
+    ncol = int(colour.max()) + 1 if ng else 0
+    colour_ptr = np.searchsorted(colour[g_order], np.arange(ncol + 1)).astype(np.int64)
+    return rows, group_ptr, colour_ptr
 
 
 class _Csr:
@@ -115,9 +184,11 @@ class AMGPreconditioner:
         self,
         K: sp.csr_matrix,
         near_null: np.ndarray,
+        groups: np.ndarray | None = None,
         *,
         max_coarse: int = 100,
         sweeps: int = 2,
+        colouring: bool | None = None,
         dtype=np.float64,
         **amg_options,
     ):
@@ -134,9 +205,14 @@ class AMGPreconditioner:
             coarse_solver="jacobi",  # unused: the cycle below has its own coarse solve
         )
         self.sweeps = sweeps
-        self.A, self.P, self.R, self.inv_diag = [], [], [], []
-        for lev in ml.levels[:-1]:
+        # one thread: natural row order (better locality); several: multicolour, parallel
+        self.colouring = nb.get_num_threads() > 1 if colouring is None else bool(colouring)
+        self.A, self.P, self.R, self.inv_diag, self.order = [], [], [], [], []
+        for li, lev in enumerate(ml.levels[:-1]):
             A = _Csr(lev.A, dtype)
+            # the fine level relaxes a grain's DOFs together, coarser levels one DOF at a time
+            if self.colouring:
+                self.order.append(colour_groups(sp.csr_matrix(lev.A), groups if li == 0 else None))
             d = sp.csr_matrix(lev.A).diagonal()
             self.A.append(A)
             self.inv_diag.append(np.where(d > 0, 1.0 / np.where(d > 0, d, 1.0), 0.0).astype(dtype))
@@ -147,9 +223,18 @@ class AMGPreconditioner:
         self.dtype = dtype
         self.info = {
             "setup_s": time.perf_counter() - t,
+            "colours": [int(o[2].size - 1) for o in self.order] if self.colouring else None,
             "levels": [int(lv.A.shape[0]) for lv in ml.levels],
             "operator_complexity": float(ml.operator_complexity()),
         }
+
+    def _smooth(self, level: int, X: np.ndarray, B: np.ndarray, forward: bool) -> None:
+        A = self.A[level]
+        if self.colouring:
+            rows, gp, cp = self.order[level]
+            _gauss_seidel(A.indptr, A.indices, A.data, self.inv_diag[level], X, B, rows, gp, cp, forward)
+        else:
+            _gauss_seidel_natural(A.indptr, A.indices, A.data, self.inv_diag[level], X, B, forward)
 
     def _cycle(self, level: int, B: np.ndarray) -> np.ndarray:
         if level == len(self.A):
@@ -157,11 +242,11 @@ class AMGPreconditioner:
         A = self.A[level]
         X = np.zeros_like(B)
         for _ in range(self.sweeps):
-            _gauss_seidel(A.indptr, A.indices, A.data, self.inv_diag[level], X, B, True)
+            self._smooth(level, X, B, True)
         Rr = self.R[level] @ (B - A @ X)
         X += self.P[level] @ self._cycle(level + 1, Rr)
         for _ in range(self.sweeps):
-            _gauss_seidel(A.indptr, A.indices, A.data, self.inv_diag[level], X, B, False)
+            self._smooth(level, X, B, False)
         return X
 
     def __call__(self, B: np.ndarray) -> np.ndarray:

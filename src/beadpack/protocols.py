@@ -360,6 +360,56 @@ def release_sliding(p: Packing, pressure: float, *, amplitude: float = 1e-3, see
             rep = rep.then(r)
         if sliding_count(p.contacts(), p.law.mu) == 0:
             break
+    if sliding_count(p.contacts(), p.law.mu) > 0:
+        rep = rep.then(unload_sliding(p, pressure, max_steps=max_steps))
+    return rep
+
+
+#: relative unloading of the tangential force of contacts still at the Coulomb limit
+UNLOAD_FRACTION = 1e-5
+
+
+def unload_sliding(p: Packing, pressure: float, *, fraction: float = UNLOAD_FRACTION,
+                   max_steps: int = 100_000) -> StageReport:  # fmt: skip
+    """Last resort of :func:`release_sliding`: unload the few contacts still at ‖T‖ = μN.
+
+    Each such T is brought to (1 − ``fraction``) μN, an elastic tangential unloading of
+    ``fraction``·μN/K_T (≈ 1e-11 a at 10 kPa).  It unbalances a grain by
+    ``fraction``·μN, 20 times below the force criterion (1e-4 a²P) for forces up to
+    6 times the mean, plus, for a T that the last position update left slightly above
+    μN (its N fell after the cap), that excess.  The equilibrium criteria are then
+    measured, and a viscous relaxation follows if they fail.  Measured: it leaves 0 contacts at the limit where six
+    rounds of agitation left 2–18 (n = 4000 B, C and D states, and the last level of an
+    A cycle).
+    """
+    from .analysis import SLIDING_RTOL
+    from .contact import hertz_force
+    from .equilibrium import equilibrium_report
+
+    check_range("fraction", fraction, 0.0, 1e-3, low_open=True)
+    t0 = time.perf_counter()
+    mu = p.law.mu
+    if not (0.0 < mu < math.inf) or p.pair_i.size == 0:
+        return StageReport("unload sliding contacts", 0, 0.0, True, 0.0)
+    i, j = p.pair_i.astype(np.int64), p.pair_j.astype(np.int64)
+    b = p.branch_vectors(i, j)
+    h = p.radius[i] + p.radius[j] - np.linalg.norm(b, axis=1)
+    rstar = p.radius[i] * p.radius[j] / (p.radius[i] + p.radius[j])
+    N = np.where(h > 0, hertz_force(np.maximum(h, 0.0), rstar, p.material.E_tilde), 0.0)
+    t = np.linalg.norm(p.tangential, axis=1)
+    at_limit = (h > 0) & (N > 0) & (t >= mu * N * (1.0 - SLIDING_RTOL))
+    # T is brought to (1 − fraction) μN; a T left above μN by the last position update
+    # (the normal force fell after the Coulomb cap was applied) is first brought back to the cone
+    scale = (1.0 - fraction) * mu * N[at_limit] / t[at_limit]
+    p.tangential[at_limit] *= np.minimum(scale, 1.0)[:, None]
+    ctl = CellControl.isotropic(pressure, inertia=QUASISTATIC_INERTIA)
+    eq = equilibrium_report(p, ctl)
+    rep = StageReport(f"unload sliding contacts ({int(at_limit.sum())})", 0, time.perf_counter() - t0, eq.ok, 0.0,
+                      eq.to_dict())  # fmt: skip
+    _log_stage(p, rep)
+    if not eq.ok:
+        rep = rep.then(equilibrate(p, ctl, name="relax after unloading", cundall=0.0, max_steps=max_steps,
+                                   check_every=500))  # fmt: skip
     return rep
 
 
