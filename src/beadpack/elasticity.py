@@ -29,8 +29,11 @@ solving (13) with unit stress loads ΩΔσ on the strain rows)::
 
 evaluated in the variational ("energy") form, which is accurate to second order
 in the solver error (App. D).  The grain block is factorised once by CHOLMOD
-(scikit-sparse, METIS ordering) when it is importable, otherwise solved by a
-block-Jacobi preconditioned conjugate gradient.
+(scikit-sparse, METIS ordering) when it is importable; above ``AMG_MIN_DOF``
+reduced DOFs (n ≳ 10 000), where the factor's dense periodic separator makes it
+cost ∝ ndof², it is solved by conjugate gradients preconditioned with algebraic
+multigrid on the grains' rigid-body modes (:mod:`beadpack.multigrid`, pyamg).
+Without the extras, a block-Jacobi preconditioned conjugate gradient.
 
 Null space (§II C, App. B).  Rattlers (fewer than 2 force-carrying contacts, 4
 without friction, found iteratively) are removed.  What remains singular: the 3
