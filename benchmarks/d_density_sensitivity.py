@@ -5,7 +5,8 @@ from the default recipe (gas inertia number 1e-2, initial Φ0 0.45, gas r.m.s. v
 0.1 √(a P0/ρ), normal damping ζ = 0.98 during assembly) and prints Φ, z, z*, x0 and x2
 after the full recipe (equilibration with Cundall damping, then release_sliding).
 
-    NUMBA_NUM_THREADS=1 python benchmarks/d_density_sensitivity.py [--n 1000] [--pressure 1e3]
+    NUMBA_NUM_THREADS=1 python benchmarks/d_density_sensitivity.py [--n 1000] [--pressure 1e3] [--seed 1]
+        [--variant JSON]
 """
 
 from __future__ import annotations
@@ -28,6 +29,13 @@ VARIANTS = [
     {"velocity": 3.0},
     {"phi0": 0.30},
     {"zeta": 0.05},
+    {"velocity": 0.0},
+    {"phi0": 0.55},
+    # an agitated, nearly elastic gas compressed slowly: only the three together densify
+    {"velocity": 3.0, "zeta": 0.05},
+    {"velocity": 3.0, "inertia": 1e-3},
+    {"zeta": 0.05, "inertia": 1e-3},
+    {"velocity": 3.0, "zeta": 0.05, "inertia": 1e-3},
 ]
 
 
@@ -52,8 +60,10 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=1000)
     ap.add_argument("--pressure", type=float, default=1e3)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--variant", type=json.loads, default=None,
+                    help='run only this change, as JSON, e.g. \'{"velocity": 3.0, "zeta": 0.05, "inertia": 1e-3}\'')
     args = ap.parse_args()
-    for kw in VARIANTS:
+    for kw in VARIANTS if args.variant is None else [args.variant]:
         row = {"change": kw or "default", **run(args.n, args.pressure, args.seed, **kw)}
         print(json.dumps(row), flush=True)
 

@@ -316,7 +316,10 @@ def parse_spec(data: dict, *, source: str = "<spec>", base_dir: str | os.PathLik
         "inertia": _positive(src, "protocol.inertia", po.get("inertia", 1e-4)),
         "cundall": _fraction(src, "protocol.cundall", po.get("cundall", 0.7)),
         "max_steps": _as_int(src, "protocol.max_steps", po.get("max_steps", 2_000_000), 1),
-        "gas_inertia": _positive(src, "protocol.gas_inertia", po.get("gas_inertia", 1e-2)),
+        # None: each series' own gas stage (protocols.SERIES)
+        "gas_inertia": None
+        if po.get("gas_inertia") is None
+        else _positive(src, "protocol.gas_inertia", po["gas_inertia"]),
         "phi0": _positive(src, "protocol.phi0", po.get("phi0", 0.45)),
         "require_equilibrium": _as_bool(src, "protocol.require_equilibrium", po.get("require_equilibrium", False)),
     }
@@ -576,7 +579,7 @@ def _prepare(task: dict):
     else:
         mu0, mu1 = _FALLBACK[series]
         p, rep = compress_gas(
-            spec["n"], P, seed=task["seed"], mu=mu0, phi0=po["phi0"], inertia=po["gas_inertia"],
+            spec["n"], P, seed=task["seed"], mu=mu0, phi0=po["phi0"], inertia=po["gas_inertia"] or 1e-2,
             cundall=po["cundall"], max_steps=po["max_steps"],
         )  # fmt: skip
         if mu1 != mu0:
@@ -955,8 +958,10 @@ def run_campaign(
         log(head + (f"; removed {stale} stale temporary file(s)" if stale else ""))
         old_code = json.loads((out / "campaign.json").read_text()).get("code")
         if resumed and old_code and old_code != code_fingerprint():
-            msg = (f"beadpack's code changed since this campaign started ({old_code[:12]} -> "
-                   f"{code_fingerprint()[:12]}): new steps use the new code; each step record keeps its code hash")
+            msg = (
+                f"beadpack's code changed since this campaign started ({old_code[:12]} -> "
+                f"{code_fingerprint()[:12]}): new steps use the new code; each step record keeps its code hash"
+            )
             log("WARNING " + msg)
             warnings.warn(msg, stacklevel=2)
         done = {t["id"] for t in plan if _step_done(out, t)}

@@ -89,7 +89,7 @@ def granular_gas(
         raise RuntimeError(f"could not remove overlaps at phi = {phi}")
     pos = pos[spatial_order(pos, L, diameter)]
     if velocity is None:
-        velocity = 0.1 * math.sqrt(diameter * 1e3 / material.rho)
+        velocity = GAS_VELOCITY * math.sqrt(diameter * 1e3 / material.rho)
     vel = rng.normal(0.0, velocity, (n, 3))
     vel -= vel.mean(axis=0)
     p = Packing(pos=pos, radius=radius, L=L, vel=vel, material=material, law=law or ContactLaw(), seed=seed)
@@ -101,18 +101,30 @@ def granular_gas(
 # assembly
 # ---------------------------------------------------------------------------
 
-#: recipe parameters of every series; documented in docs/protocols.md
-SERIES = {
-    "A": {"assembly_mu": 0.0, "final_mu": 0.3, "pressure": 10e3},
-    "A0": {"assembly_mu": 0.0, "final_mu": 0.0, "pressure": 10e3},
-    "B": {"assembly_mu": 0.02, "final_mu": 0.3, "pressure": 10e3},
-    "C": {"assembly_mu": 0.0, "final_mu": 0.3, "pressure": 10e3},
-    "D": {"assembly_mu": 0.3, "final_mu": 0.3, "pressure": 1e3},
-    "Z": {"assembly_mu": math.inf, "final_mu": math.inf, "pressure": 1e3},
-}
-
 #: gas-compression inertia number (fast enough to avoid crystallisation, paper I)
 GAS_INERTIA = 1e-2
+#: r.m.s. velocity per component of the gas, in units of √(a P₀/ρ) with P₀ = 1 kPa
+GAS_VELOCITY = 0.1
+
+#: recipe parameters of every series; documented in docs/protocols.md.  ``gas``: the gas stage's
+#: inertia number, normal damping ζ (None: the contact law's) and r.m.s. velocity (× √(a P₀/ρ)).
+#: D's gas is kept agitated and weakly damped while it is compressed slowly (**[choice]**): a cold,
+#: near-critically damped gas freezes into a loose network before friction matters (Φ ≈ 0.578 for
+#: μ = 0.3 and μ = ∞ alike); agitated, it jams as a gas, at the paper's Φ ≈ 0.59.
+_GAS = {"inertia": GAS_INERTIA, "zeta": None, "velocity": GAS_VELOCITY}
+SERIES = {
+    "A": {"assembly_mu": 0.0, "final_mu": 0.3, "pressure": 10e3, "gas": _GAS},
+    "A0": {"assembly_mu": 0.0, "final_mu": 0.0, "pressure": 10e3, "gas": _GAS},
+    "B": {"assembly_mu": 0.02, "final_mu": 0.3, "pressure": 10e3, "gas": _GAS},
+    "C": {"assembly_mu": 0.0, "final_mu": 0.3, "pressure": 10e3, "gas": _GAS},
+    "D": {
+        "assembly_mu": 0.3,
+        "final_mu": 0.3,
+        "pressure": 1e3,
+        "gas": {"inertia": 1e-3, "zeta": 0.05, "velocity": 3.0},
+    },
+    "Z": {"assembly_mu": math.inf, "final_mu": math.inf, "pressure": 1e3, "gas": _GAS},
+}
 #: Cundall local damping used in the fast relaxation path (0 = paper-faithful)
 FAST_CUNDALL = 0.7
 #: default inertia number of quasistatic stages (§VII: I ≤ 1e-4; 1e-5 for fragile states)
@@ -215,6 +227,7 @@ def compress_gas(
     pre_factor: float = LOOSE_FACTOR,
     final: bool = True,
     final_cundall: float | None = None,
+    gas_zeta: float | None = None,
     progress: bool = False,
     **gas_kw,
 ) -> tuple[Packing, StageReport]:
@@ -230,10 +243,15 @@ def compress_gas(
     run stops after stage 1 (used before friction is switched on: the contact
     network is formed, only its residual creep is left).  Stage 1 runs with
     ``cundall`` (the paper's dynamics when 0), stage 2 with ``final_cundall``.
+    ``gas_zeta`` (None: the law's default) is the normal damping of stage 1 only;
+    ``gas_kw`` go to :func:`granular_gas` (``velocity``, ``aspect``, ...).
     """
     check_range("pressure", pressure, 0.0, math.inf, low_open=True)
     check_range("inertia", inertia, 0.0, math.inf, low_open=True)
-    p = granular_gas(n, phi0, seed=seed, law=ContactLaw(mu=mu), **gas_kw)
+    if gas_zeta is not None:
+        check_range("gas_zeta", gas_zeta, 0.0, math.inf)
+    law = ContactLaw(mu=mu) if gas_zeta is None else ContactLaw(mu=mu, zeta=gas_zeta)
+    p = granular_gas(n, phi0, seed=seed, law=law, **gas_kw)
     if minimize is None:
         minimize = mu == 0.0
     if minimize and mu != 0.0:
@@ -244,6 +262,8 @@ def compress_gas(
         p, CellControl.isotropic(pressure, inertia=inertia), name=f"compress gas mu={mu}", cundall=cundall,
         max_steps=max_steps, criteria=loose, progress=progress,
     )  # fmt: skip
+    if gas_zeta is not None:
+        p.law = ContactLaw(mu=mu)  # the equilibrium states use the model's own damping
     if not final:
         return p, rep0
     ctl = CellControl.isotropic(pressure, inertia=QUASISTATIC_INERTIA)
@@ -260,7 +280,6 @@ def compress_gas(
 # ---------------------------------------------------------------------------
 # quasistatic pressure paths
 # ---------------------------------------------------------------------------
-
 
 
 def half_decade_levels(p_min: float = 1e3, p_max: float = 100e6, *, down_to: float | None = None) -> list[float]:
@@ -470,14 +489,21 @@ def vibrate(p: Packing, pressure: float, recipe: CRecipe, *, seed: int = 0, cund
     set_friction(p, 0.3)
     reports.append(
         equilibrate(
-            p, CellControl.isotropic(pressure, inertia=recipe.inertia), name="vibrate: recompress", cundall=0.0,
-            criteria=EquilibriumCriteria().scaled(LOOSE_FACTOR), progress=progress,
+            p,
+            CellControl.isotropic(pressure, inertia=recipe.inertia),
+            name="vibrate: recompress",
+            cundall=0.0,
+            criteria=EquilibriumCriteria().scaled(LOOSE_FACTOR),
+            progress=progress,
         )  # fmt: skip
     )
     reports.append(
         equilibrate(
-            p, CellControl.isotropic(pressure, inertia=QUASISTATIC_INERTIA), name="vibrate: settle",
-            cundall=cundall, progress=progress,
+            p,
+            CellControl.isotropic(pressure, inertia=QUASISTATIC_INERTIA),
+            name="vibrate: settle",
+            cundall=cundall,
+            progress=progress,
         )  # fmt: skip
     )
     return reports
@@ -491,7 +517,9 @@ def prepare(
     seed: int = 0,
     cundall: float = FAST_CUNDALL,
     gas_cundall: float = 0.0,
-    gas_inertia: float = GAS_INERTIA,
+    gas_inertia: float | None = None,
+    gas_zeta: float | None = None,
+    gas_velocity: float | None = None,
     phi0: float = 0.45,
     c_recipe: CRecipe | None = None,
     progress: bool = False,
@@ -511,18 +539,30 @@ def prepare(
     rearrangements); the final equilibration uses Cundall damping ``cundall``
     (``0`` = paper-faithful throughout).  Frictionless assemblies that are
     followed by friction (A, B, C) stop once the network is formed (criteria
-    within a factor 100) and reach full equilibrium with μ = 0.3.
+    within a factor 100) and reach full equilibrium with μ = 0.3.  ``gas_inertia``,
+    ``gas_zeta`` and ``gas_velocity`` (None: the series' ``SERIES[s]["gas"]``) set the
+    gas stage: its inertia number, normal damping and r.m.s. velocity in units of
+    √(a P₀/ρ), P₀ = 1 kPa.
     """
     if series not in SERIES:
         raise ParameterError(f"series = {series!r} is not one of {', '.join(SERIES)}")
     rec = SERIES[series]
     pressure = rec["pressure"] if pressure is None else pressure
     check_range("pressure", pressure, 0.0, math.inf, low_open=True)
-    t0 = time.perf_counter()
     base = "A" if series == "C" else series
+    gas = SERIES[base]["gas"]
+    gas_inertia = gas["inertia"] if gas_inertia is None else gas_inertia
+    gas_zeta = gas["zeta"] if gas_zeta is None else gas_zeta
+    gas_velocity = gas["velocity"] if gas_velocity is None else gas_velocity
+    check_range("gas_inertia", gas_inertia, 0.0, math.inf, low_open=True)
+    check_range("gas_velocity", gas_velocity, 0.0, math.inf)
+    if gas_zeta is not None:
+        check_range("gas_zeta", gas_zeta, 0.0, math.inf)
+    t0 = time.perf_counter()
     mu0 = SERIES[base]["assembly_mu"]
+    v_gas = gas_velocity * math.sqrt(DEFAULT_DIAMETER * 1e3 / GLASS.rho)
     p, _ = compress_gas(n, pressure, seed=seed, mu=mu0, phi0=phi0, inertia=gas_inertia, cundall=gas_cundall,
-                        progress=progress,
+                        progress=progress, gas_zeta=gas_zeta, velocity=v_gas,
                         final=not (series == "C" or rec["final_mu"] != mu0), final_cundall=cundall)  # fmt: skip
     if series == "C":
         set_friction(p, 0.3)
@@ -536,7 +576,8 @@ def prepare(
     p.meta["series"] = series
     p.meta["prepare"] = {
         "series": series, "n": n, "pressure": pressure, "seed": seed, "cundall": cundall,
-        "gas_inertia": gas_inertia, "gas_cundall": gas_cundall, "phi0": phi0, "seconds": time.perf_counter() - t0,
+        "gas_inertia": gas_inertia, "gas_cundall": gas_cundall, "gas_zeta": gas_zeta, "gas_velocity": gas_velocity,
+        "phi0": phi0, "seconds": time.perf_counter() - t0,
         "c_recipe": asdict(c_recipe or CRecipe()) if series == "C" else None,
     }  # fmt: skip
     return p
