@@ -28,7 +28,7 @@ def _steps(p) -> int:
     return int(sum(s["steps"] for s in p.meta.get("stages", [])))
 
 
-def make(series: str, n: int, seed: int, out: Path) -> None:
+def make(series: str, n: int, seed: int, out: Path, c_recipe: CRecipe | None = None) -> None:
     path = out / f"{series}_{n}_{seed}_10kPa.h5"
     if path.exists():
         print(f"{path} exists: kept", flush=True)
@@ -42,7 +42,7 @@ def make(series: str, n: int, seed: int, out: Path) -> None:
         p = load_packing(src)
         s0 = _steps(p)
         set_friction(p, 0.3)
-        vibrate(p, P, CRecipe(), seed=seed)
+        vibrate(p, P, c_recipe or CRecipe(), seed=seed)
         release_sliding(p, P, seed=seed)
         p.meta["series"] = "C"
         extra["steps_from_A"] = _steps(p) - s0
@@ -73,11 +73,13 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=4000)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--out", default="results/prep4000")
+    ap.add_argument("--c-zeta", type=float, default=None, help="CRecipe.zeta (default: the recipe's own)")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    rec = CRecipe() if args.c_zeta is None else CRecipe(zeta=args.c_zeta)
     for s in args.series:
-        make(s, args.n, args.seed, out)
+        make(s, args.n, args.seed, out, rec)
 
 
 if __name__ == "__main__":

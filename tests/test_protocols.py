@@ -72,6 +72,11 @@ def test_gas_compacts_before_local_damping(a_and_d):
     assert st[0]["converged"] and st[0]["equilibrium"]["criteria"]["force_tol"] == pytest.approx(1e-2)
     assert st[1]["equilibrium"]["criteria"]["force_tol"] == pytest.approx(1e-4)
     assert d.meta["prepare"]["gas_cundall"] == 0.0
+    # D's gas stage: agitated, weakly damped, slow; the equilibrium state has the model's own damping
+    from beadpack.contact import ContactLaw
+
+    assert d.meta["prepare"]["gas_zeta"] == 0.05 and d.meta["prepare"]["gas_inertia"] == 1e-3
+    assert d.law.zeta == ContactLaw().zeta != 0.05
 
 
 def test_vibration_keeps_density_and_loses_contacts(a_and_d):
@@ -86,6 +91,7 @@ def test_vibration_keeps_density_and_loses_contacts(a_and_d):
     assert abs(rc["phi"] - ra["phi"]) < 0.01
     assert rc["z"] < ra["z"] - 1.0
     assert rc["n_sliding"] == 0
+    assert c.law.zeta == a.law.zeta  # the weak damping of the agitated stages is not left behind
     s = np.diag(c.stress())
     assert np.all(np.abs(s - P) / P < 1e-4)
 

@@ -445,7 +445,8 @@ class CRecipe:
     scaled by ``1 + dilation``, so that every contact opens; (2) agitate: random
     Gaussian velocities of r.m.s. ``agitation`` × √(P/ρ) in the rigid dilated cell,
     with friction ``mu_agitation``, for ``duration`` inertial times; (3) recompress
-    with μ = 0.3 under P at inertia number ``inertia``.
+    with μ = 0.3 under P at inertia number ``inertia``.  ``zeta`` (None: the law's)
+    is the normal damping during (2) and (3); the settled state has the law's own.
     """
 
     dilation: float = 0.005
@@ -453,6 +454,7 @@ class CRecipe:
     duration: float = 2.0
     mu_agitation: float = 0.3
     inertia: float = 1e-3
+    zeta: float | None = 0.05
 
 
 def vibrate(p: Packing, pressure: float, recipe: CRecipe, *, seed: int = 0, cundall: float = FAST_CUNDALL,
@@ -471,6 +473,10 @@ def vibrate(p: Packing, pressure: float, recipe: CRecipe, *, seed: int = 0, cund
     # contacts are open: the stored tangential history goes with them
     p.tangential[:] = 0.0
     p.h_prev[:] = 0.0
+    zeta_settle = p.law.zeta
+    if recipe.zeta is not None:
+        check_range("zeta", recipe.zeta, 0.0, math.inf)
+        p.law = ContactLaw(mu=p.law.mu, zeta=recipe.zeta)
     set_friction(p, recipe.mu_agitation)
     v = recipe.agitation * math.sqrt(pressure / p.material.rho)
     p.vel = rng.normal(0.0, v, (p.n, 3))
@@ -497,6 +503,7 @@ def vibrate(p: Packing, pressure: float, recipe: CRecipe, *, seed: int = 0, cund
             progress=progress,
         )  # fmt: skip
     )
+    p.law = ContactLaw(mu=p.law.mu, zeta=zeta_settle)
     reports.append(
         equilibrate(
             p,
