@@ -774,8 +774,9 @@ def _near_null(packing: Packing, sysm: StiffnessSystem, red: _Reduced) -> np.nda
 #: 1.4 s at n = 4000, 41 s against ≈ 10 s at n = 32 000)
 AMG_MIN_DOF = 60_000
 #: relative residual of the AMG-preconditioned CG: C is variational (error quadratic in the
-#: solve error), measured 1e-11 relative to a 1e-12 solve on n = 4000 D at 1e-6
-AMG_RTOL = 1e-7
+#: solve error).  Measured on the n = 32 000 C state against CHOLMOD: C to 9e-12 of its largest
+#: entry, Δ² to 2.5e-7 (1e-7: 4e-13 and 1e-8, for 30 % more iterations)
+AMG_RTOL = 1e-6
 
 
 def _make_solver(K: sp.csr_matrix, groups: np.ndarray, solver: str, near_null: np.ndarray | None = None) -> _Solver:
