@@ -161,11 +161,13 @@ def test_null_space_methods_agree(two_contact):
         res = {(ns, s): moduli(p, null_space=ns, solver=s) for ns in ("eliminate", "penalty") for s in SOLVERS}
     ref = res[("eliminate", SOLVERS[-1])]
     assert ref.n_floppy >= 1
-    for r in res.values():
+    for (_, s), r in res.items():
         assert np.allclose(r.C, ref.C, rtol=0, atol=1e-9 * np.abs(ref.C).max())
-        # the fields are projected off the whole null space, so Δ² is method-independent too
-        assert r.Delta2_dev == pytest.approx(ref.Delta2_dev, rel=1e-7)
-        assert r.Delta2_iso == pytest.approx(ref.Delta2_iso, rel=1e-7)
+        # the fields are projected off the whole null space, so Δ² is method-independent too (to the
+        # solve accuracy: Δ² is not variational, and AMG-CG stops at a 1e-6 residual)
+        tol = 1e-5 if s == "amg" else 1e-7
+        assert r.Delta2_dev == pytest.approx(ref.Delta2_dev, rel=tol)
+        assert r.Delta2_iso == pytest.approx(ref.Delta2_iso, rel=tol)
 
 
 @pytest.mark.skipif(not HAVE_CHOLMOD, reason="scikit-sparse not installed")

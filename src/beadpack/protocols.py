@@ -389,7 +389,7 @@ UNLOAD_FRACTION = 1e-5
 
 
 def unload_sliding(p: Packing, pressure: float, *, fraction: float = UNLOAD_FRACTION,
-                   max_steps: int = 100_000) -> StageReport:  # fmt: skip
+                   max_steps: int = 100_000, rounds: int = 4) -> StageReport:  # fmt: skip
     """Last resort of :func:`release_sliding`: unload the few contacts still at ‖T‖ = μN.
 
     Each such T is brought to (1 − ``fraction``) μN, an elastic tangential unloading of
@@ -397,9 +397,10 @@ def unload_sliding(p: Packing, pressure: float, *, fraction: float = UNLOAD_FRAC
     ``fraction``·μN, 20 times below the force criterion (1e-4 a²P) for forces up to
     6 times the mean, plus, for a T that the last position update left slightly above
     μN (its N fell after the cap), that excess.  The equilibrium criteria are then
-    measured, and a viscous relaxation follows if they fail.  Measured: it leaves 0 contacts at the limit where six
-    rounds of agitation left 2–18 (n = 4000 B, C and D states, and the last level of an
-    A cycle).
+    measured; if they fail, a viscous relaxation follows, and the contacts that it set
+    sliding are unloaded in turn (at most ``rounds`` times).  Measured: it leaves 0
+    contacts at the limit where six rounds of agitation left 2–18 (n = 4000 B, C and D
+    states, and the last level of an A cycle), with no relaxation needed.
     """
     from .analysis import SLIDING_RTOL
     from .contact import hertz_force
@@ -410,25 +411,33 @@ def unload_sliding(p: Packing, pressure: float, *, fraction: float = UNLOAD_FRAC
     mu = p.law.mu
     if not (0.0 < mu < math.inf) or p.pair_i.size == 0:
         return StageReport("unload sliding contacts", 0, 0.0, True, 0.0)
-    i, j = p.pair_i.astype(np.int64), p.pair_j.astype(np.int64)
-    b = p.branch_vectors(i, j)
-    h = p.radius[i] + p.radius[j] - np.linalg.norm(b, axis=1)
-    rstar = p.radius[i] * p.radius[j] / (p.radius[i] + p.radius[j])
-    N = np.where(h > 0, hertz_force(np.maximum(h, 0.0), rstar, p.material.E_tilde), 0.0)
-    t = np.linalg.norm(p.tangential, axis=1)
-    at_limit = (h > 0) & (N > 0) & (t >= mu * N * (1.0 - SLIDING_RTOL))
-    # T is brought to (1 − fraction) μN; a T left above μN by the last position update
-    # (the normal force fell after the Coulomb cap was applied) is first brought back to the cone
-    scale = (1.0 - fraction) * mu * N[at_limit] / t[at_limit]
-    p.tangential[at_limit] *= np.minimum(scale, 1.0)[:, None]
+    check_range("rounds", rounds, 1, 100)
     ctl = CellControl.isotropic(pressure, inertia=QUASISTATIC_INERTIA)
-    eq = equilibrium_report(p, ctl)
-    rep = StageReport(f"unload sliding contacts ({int(at_limit.sum())})", 0, time.perf_counter() - t0, eq.ok, 0.0,
-                      eq.to_dict())  # fmt: skip
-    _log_stage(p, rep)
-    if not eq.ok:
+    rep = None
+    for _ in range(rounds):
+        i, j = p.pair_i.astype(np.int64), p.pair_j.astype(np.int64)
+        h = p.radius[i] + p.radius[j] - np.linalg.norm(p.branch_vectors(i, j), axis=1)
+        rstar = p.radius[i] * p.radius[j] / (p.radius[i] + p.radius[j])
+        N = np.where(h > 0, hertz_force(np.maximum(h, 0.0), rstar, p.material.E_tilde), 0.0)
+        t = np.linalg.norm(p.tangential, axis=1)
+        at_limit = (h > 0) & (N > 0) & (t >= mu * N * (1.0 - SLIDING_RTOL))
+        if rep is not None and not at_limit.any():
+            break
+        # T is brought to (1 − fraction) μN; a T left above μN by the last position update
+        # (the normal force fell after the Coulomb cap was applied) is first brought back to the cone
+        scale = (1.0 - fraction) * mu * N[at_limit] / t[at_limit]
+        p.tangential[at_limit] *= np.minimum(scale, 1.0)[:, None]
+        eq = equilibrium_report(p, ctl)
+        r = StageReport(f"unload sliding contacts ({int(at_limit.sum())})", 0, time.perf_counter() - t0, eq.ok, 0.0,
+                        eq.to_dict())  # fmt: skip
+        _log_stage(p, r)
+        rep = r if rep is None else rep.then(r)
+        if eq.ok:
+            break
+        # a larger imbalance (a T well past μN): relax, then unload what that relaxation set sliding
         rep = rep.then(equilibrate(p, ctl, name="relax after unloading", cundall=0.0, max_steps=max_steps,
                                    check_every=500))  # fmt: skip
+        t0 = time.perf_counter()
     return rep
 
 
