@@ -73,13 +73,13 @@ from .state import Contacts, Packing
 
 try:  # optional fast path
     from sksparse.cholmod import CholmodError as _CholmodError
-    from sksparse.cholmod import cholesky as _cholmod_cholesky
+    from sksparse.cholmod import analyze as _cholmod_analyze
 
     HAVE_CHOLMOD = True
 except ImportError:  # pragma: no cover - depends on the environment
     HAVE_CHOLMOD = False
     _CholmodError = Exception
-    _cholmod_cholesky = None
+    _cholmod_analyze = None
 
 __all__ = [
     "HAVE_CHOLMOD",
@@ -594,21 +594,26 @@ class _Solver:
 class _CholmodSolver(_Solver):
     name = "cholmod"
 
-    def __init__(self, K: sp.csr_matrix, groups: np.ndarray, beta: float = 0.0):
+    def __init__(self, K: sp.csr_matrix, groups: np.ndarray, beta: float = 0.0, shift_on_failure: float = 0.0):
         t = time.perf_counter()
         A = sp.csc_matrix(K)
+        # one symbolic analysis, kept for a shifted retry
+        self.f = _cholmod_analyze(A, mode="supernodal", ordering_method="metis")
+        self.failure: _FactorFailure | None = None
         try:
             # supernodal LLᵀ fails on a matrix that is not positive definite (simplicial LDLᵀ would not)
-            self.f = _cholmod_cholesky(A, beta=beta, mode="supernodal", ordering_method="metis")
+            self.f.cholesky_inplace(A, beta=beta)
         except _CholmodError as exc:  # not positive definite: remember where (original DOF order)
             col = getattr(exc, "column", None)
-            fac = getattr(exc, "factor", None)
-            if col is not None and fac is not None:
+            if col is not None:
                 try:
-                    col = int(fac.P()[col])
+                    col = int(self.f.P()[col])
                 except Exception:  # pragma: no cover - defensive
                     col = None
-            raise _FactorFailure(str(exc), None if col is None else int(col)) from exc
+            self.failure = _FactorFailure(str(exc), None if col is None else int(col))
+            if not shift_on_failure:
+                raise self.failure from exc
+            self.f.cholesky_inplace(A, beta=shift_on_failure)
         self.info = {"factor_s": time.perf_counter() - t}
 
     def solve(self, B):
@@ -625,8 +630,14 @@ class _Refined(_Solver):
 
     def solve(self, B):
         X = self.inner.solve(B)
+        last = np.inf
         for _ in range(self.steps):
-            X = X + self.inner.solve(B - self.K @ X)
+            R = B - self.K @ X
+            rn = float(np.linalg.norm(R))
+            if rn <= 1e-15 * float(np.linalg.norm(B)) or rn > 0.1 * last:
+                break  # at round-off, or no longer contracting
+            last = rn
+            X = X + self.inner.solve(R)
         return X
 
 
@@ -779,7 +790,8 @@ AMG_MIN_DOF = 60_000
 AMG_RTOL = 1e-6
 
 
-def _make_solver(K: sp.csr_matrix, groups: np.ndarray, solver: str, near_null: np.ndarray | None = None) -> _Solver:
+def _make_solver(K: sp.csr_matrix, groups: np.ndarray, solver: str, near_null: np.ndarray | None = None,
+                 shift: float = 0.0) -> _Solver:  # fmt: skip
     if solver == "auto":
         big = K.shape[0] >= AMG_MIN_DOF and HAVE_PYAMG and near_null is not None
         solver = "amg" if big else ("cholmod" if HAVE_CHOLMOD else ("amg" if HAVE_PYAMG and near_null is not None
@@ -787,7 +799,7 @@ def _make_solver(K: sp.csr_matrix, groups: np.ndarray, solver: str, near_null: n
     if solver == "cholmod":
         if not HAVE_CHOLMOD:
             raise ParameterError("solver = 'cholmod' needs scikit-sparse (pip install 'scikit-sparse<0.5')")
-        return _CholmodSolver(K, groups)
+        return _CholmodSolver(K, groups, shift_on_failure=shift)
     if solver == "cg":
         return _BlockCG(K, groups)
     if solver == "amg":
@@ -1272,12 +1284,11 @@ def moduli(
     red = _reduce(sysm, null_space)
     kbar = sysm.mean_KN
     if sysm.symmetric:
-        try:
-            slv = _make_solver(red.K, red.groups, solver, near_null=_near_null(packing, sysm, red))
-        except _FactorFailure as exc:
-            # a null vector: factorise with a tiny shift, so that the randomised solve below exposes
-            # the mode (and the grains it moves); if it finds none, name the failing pivot's grain
-            slv = _CholmodSolver(red.K, red.groups, beta=1e-12 * kbar)
+        slv = _make_solver(red.K, red.groups, solver, near_null=_near_null(packing, sysm, red), shift=1e-12 * kbar)
+        exc = getattr(slv, "failure", None)
+        if exc is not None:
+            # a null vector: the factor was redone with a tiny shift, so that the randomised solve below
+            # exposes the mode (and the grains it moves); if it finds none, name the failing pivot's grain
             z = np.random.default_rng(seed).standard_normal(red.K.shape[0])
             probe: list = []
             _mechanism_check(red.K, slv, slv.solve(red.K @ z), z, sysm, red, kbar, red.K_ue, probe)
