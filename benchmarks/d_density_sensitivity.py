@@ -60,8 +60,12 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=1000)
     ap.add_argument("--pressure", type=float, default=1e3)
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--variant", type=json.loads, default=None,
-                    help='run only this change, as JSON, e.g. \'{"velocity": 3.0, "zeta": 0.05, "inertia": 1e-3}\'')
+    ap.add_argument(
+        "--variant",
+        type=json.loads,
+        default=None,
+        help='run only this change, as JSON, e.g. \'{"velocity": 3.0, "zeta": 0.05, "inertia": 1e-3}\'',
+    )
     args = ap.parse_args()
     for kw in VARIANTS if args.variant is None else [args.variant]:
         row = {"change": kw or "default", **run(args.n, args.pressure, args.seed, **kw)}
