@@ -379,6 +379,12 @@ def release_sliding(p: Packing, pressure: float, *, amplitude: float = 1e-3, see
             rep = rep.then(r)
         if sliding_count(p.contacts(), p.law.mu) == 0:
             break
+    if not rep.converged:
+        # the viscous relaxation stalled even after a quench (seen once: a C state decompressed to
+        # 31.6 kPa, force 1.2 times the criterion after 200 000 steps); local damping settles it, and
+        # the contacts its creep brings to the Coulomb limit are unloaded below
+        rep = rep.then(equilibrate(p, ctl, name="settle after release", cundall=FAST_CUNDALL, max_steps=max_steps,
+                                   check_every=500))  # fmt: skip
     if sliding_count(p.contacts(), p.law.mu) > 0:
         rep = rep.then(unload_sliding(p, pressure, max_steps=max_steps))
     return rep
