@@ -126,6 +126,16 @@ def test_unload_sliding_leaves_no_contact_at_the_limit(a_and_d):
         assert np.count_nonzero(dT) == 6
 
 
+def test_release_sliding_settles_with_local_damping_when_viscous_relaxation_stalls(a_and_d):
+    _, d = a_and_d
+    p = d.copy()
+    p.vel += np.random.default_rng(0).normal(0.0, 1e-2, p.vel.shape)  # far too hot for 1 000 steps
+    rep = release_sliding(p, P, seed=1, max_steps=1000, rounds=1)
+    names = [s["name"] for s in p.meta["stages"]]
+    assert names[-2:] == ["quench", "settle after release"] or "settle after release" in names
+    assert rep.steps >= 2000
+
+
 def test_cycle_resumes_and_refuses_foreign_folder(a_and_d, tmp_path):
     a, _ = a_and_d
     src = tmp_path / "a.h5"
