@@ -562,7 +562,7 @@ def _report_dict(rep: Any) -> dict | None:
 def _prepare(task: dict):
     """Preparation: ``protocols.prepare(series, n, pressure, seed=...)`` or the fallback recipes."""
     from .contact import ContactLaw
-    from .protocols import compress_gas
+    from .protocols import GAS_INERTIA, compress_gas
 
     spec, po = task["spec"], task["spec"]["protocol"]
     series, P = task["series"], task["P_target"]
@@ -579,7 +579,7 @@ def _prepare(task: dict):
     else:
         mu0, mu1 = _FALLBACK[series]
         p, rep = compress_gas(
-            spec["n"], P, seed=task["seed"], mu=mu0, phi0=po["phi0"], inertia=po["gas_inertia"] or 1e-2,
+            spec["n"], P, seed=task["seed"], mu=mu0, phi0=po["phi0"], inertia=po["gas_inertia"] or GAS_INERTIA,
             cundall=po["cundall"], max_steps=po["max_steps"],
         )  # fmt: skip
         if mu1 != mu0:

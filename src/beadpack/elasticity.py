@@ -749,7 +749,7 @@ class _GMRESSolver(_Solver):
     """Non-symmetric grain block (geometric stiffness): GMRES preconditioned by the constitutive block K⁽¹⁾."""
 
     def __init__(self, K: sp.csr_matrix, groups: np.ndarray, base: str, pre: sp.csr_matrix, rtol: float = 1e-12,
-                 near_null: np.ndarray | None = None):  # fmt: skip
+                 near_null=None):  # fmt: skip
         self.K = K.tocsr()
         self.inner = _make_solver(pre, groups, base, near_null=near_null)
         self.name = f"gmres+{self.inner.name}"
@@ -790,8 +790,8 @@ AMG_MIN_DOF = 60_000
 AMG_RTOL = 1e-6
 
 
-def _make_solver(K: sp.csr_matrix, groups: np.ndarray, solver: str, near_null: np.ndarray | None = None,
-                 shift: float = 0.0) -> _Solver:  # fmt: skip
+def _make_solver(K: sp.csr_matrix, groups: np.ndarray, solver: str, near_null=None, shift: float = 0.0) -> _Solver:
+    """``near_null``: a function giving the rigid-body modes, called only when AMG is chosen."""
     if solver == "auto":
         big = K.shape[0] >= AMG_MIN_DOF and HAVE_PYAMG and near_null is not None
         solver = "amg" if big else ("cholmod" if HAVE_CHOLMOD else ("amg" if HAVE_PYAMG and near_null is not None
@@ -807,8 +807,8 @@ def _make_solver(K: sp.csr_matrix, groups: np.ndarray, solver: str, near_null: n
             raise ParameterError("solver = 'amg' needs pyamg (pip install 'beadpack[fast]')")
         if near_null is None:
             raise ParameterError("solver = 'amg' needs the rigid-body modes of the grains (near_null)")
-        return _BlockCG(K, groups, rtol=AMG_RTOL, maxiter=3000, preconditioner=AMGPreconditioner(K, near_null, groups),
-                        name="amg-cg")  # fmt: skip
+        pre = AMGPreconditioner(K, near_null(), groups)
+        return _BlockCG(K, groups, rtol=AMG_RTOL, maxiter=3000, preconditioner=pre, name="amg-cg")
     raise ParameterError(f"solver = {solver!r} is not one of ['auto', 'cholmod', 'cg', 'amg']")
 
 
@@ -1284,7 +1284,8 @@ def moduli(
     red = _reduce(sysm, null_space)
     kbar = sysm.mean_KN
     if sysm.symmetric:
-        slv = _make_solver(red.K, red.groups, solver, near_null=_near_null(packing, sysm, red), shift=1e-12 * kbar)
+        rigid = lambda: _near_null(packing, sysm, red)  # noqa: E731 - evaluated only if AMG is chosen
+        slv = _make_solver(red.K, red.groups, solver, near_null=rigid, shift=1e-12 * kbar)
         exc = getattr(slv, "failure", None)
         if exc is not None:
             # a null vector: the factor was redone with a tiny shift, so that the randomised solve below
@@ -1300,7 +1301,7 @@ def moduli(
             # only mechanisms that no load excites: the shifted factor, refined on the range of K
             slv = _Refined(slv, red.K)
     else:
-        slv = _GMRESSolver(red.K, red.groups, solver, red.K_pre, near_null=_near_null(packing, sysm, red))
+        slv = _GMRESSolver(red.K, red.groups, solver, red.K_pre, near_null=lambda: _near_null(packing, sysm, red))
     rng = np.random.default_rng(seed)
     z = rng.standard_normal(red.K.shape[0])
     rhs = np.column_stack([red.K_ue, red.K @ z])

@@ -44,6 +44,22 @@ def _spmm(indptr, indices, data, X, out):  # pragma: no cover - compiled
                 out[i, c] += a * X[j, c]
 
 
+@nb.njit(cache=True, inline="always")
+def _relax_row(indptr, indices, data, inv_diag, X, B, i, acc):  # pragma: no cover - compiled
+    """Gauss–Seidel update of row i for every right-hand side (``acc``: scratch of length k)."""
+    k = X.shape[1]
+    for c in range(k):
+        acc[c] = B[i, c]
+    for p in range(indptr[i], indptr[i + 1]):
+        a = data[p]
+        j = indices[p]
+        for c in range(k):
+            acc[c] -= a * X[j, c]
+    d = inv_diag[i]
+    for c in range(k):
+        X[i, c] += acc[c] * d
+
+
 @nb.njit(cache=True, parallel=True)
 def _gauss_seidel(indptr, indices, data, inv_diag, X, B, rows, group_ptr, colour_ptr, forward):  # pragma: no cover
     """One multicolour block Gauss–Seidel sweep on A X = B, in place.
@@ -62,16 +78,7 @@ def _gauss_seidel(indptr, indices, data, inv_diag, X, B, rows, group_ptr, colour
             m = group_ptr[g + 1] - group_ptr[g]
             for tt in range(m):
                 i = rows[group_ptr[g] + tt] if forward else rows[group_ptr[g + 1] - 1 - tt]
-                for c in range(k):
-                    acc[c] = B[i, c]
-                for p in range(indptr[i], indptr[i + 1]):
-                    a = data[p]
-                    j = indices[p]
-                    for c in range(k):
-                        acc[c] -= a * X[j, c]
-                d = inv_diag[i]
-                for c in range(k):
-                    X[i, c] += acc[c] * d
+                _relax_row(indptr, indices, data, inv_diag, X, B, i, acc)
 
 
 @nb.njit(cache=True)
@@ -80,17 +87,7 @@ def _gauss_seidel_natural(indptr, indices, data, inv_diag, X, B, forward):  # pr
     n, k = X.shape
     acc = np.empty(k, X.dtype)
     for t in range(n):
-        i = t if forward else n - 1 - t
-        for c in range(k):
-            acc[c] = B[i, c]
-        for p in range(indptr[i], indptr[i + 1]):
-            a = data[p]
-            j = indices[p]
-            for c in range(k):
-                acc[c] -= a * X[j, c]
-        d = inv_diag[i]
-        for c in range(k):
-            X[i, c] += acc[c] * d
+        _relax_row(indptr, indices, data, inv_diag, X, B, t if forward else n - 1 - t, acc)
 
 
 @nb.njit(cache=True)
@@ -134,17 +131,17 @@ def colour_groups(A: sp.csr_matrix, groups: np.ndarray | None = None):
 class _Csr:
     """A CSR matrix split into the arrays the kernels take."""
 
-    def __init__(self, A: sp.spmatrix, dtype=np.float64):
+    def __init__(self, A: sp.spmatrix):
         A = sp.csr_matrix(A)
         A.sort_indices()
         self.shape = A.shape
         self.indptr = A.indptr.astype(np.int64)
         self.indices = A.indices.astype(np.int32 if A.shape[1] < 2**31 else np.int64)
-        self.data = A.data.astype(dtype)
+        self.data = A.data.astype(np.float64)
 
     def __matmul__(self, X: np.ndarray) -> np.ndarray:
-        X = np.ascontiguousarray(X, dtype=self.data.dtype)
-        out = np.empty((self.shape[0], X.shape[1]), dtype=self.data.dtype)
+        X = np.ascontiguousarray(X, dtype=np.float64)
+        out = np.empty((self.shape[0], X.shape[1]))
         _spmm(self.indptr, self.indices, self.data, X, out)
         return out
 
@@ -189,7 +186,6 @@ class AMGPreconditioner:
         max_coarse: int = 100,
         sweeps: int = 2,
         colouring: bool | None = None,
-        dtype=np.float64,
         **amg_options,
     ):
         if not HAVE_PYAMG:
@@ -209,18 +205,17 @@ class AMGPreconditioner:
         self.colouring = nb.get_num_threads() > 1 if colouring is None else bool(colouring)
         self.A, self.P, self.R, self.inv_diag, self.order = [], [], [], [], []
         for li, lev in enumerate(ml.levels[:-1]):
-            A = _Csr(lev.A, dtype)
+            A = _Csr(lev.A)
             # the fine level relaxes a grain's DOFs together, coarser levels one DOF at a time
             if self.colouring:
                 self.order.append(colour_groups(sp.csr_matrix(lev.A), groups if li == 0 else None))
             d = sp.csr_matrix(lev.A).diagonal()
             self.A.append(A)
-            self.inv_diag.append(np.where(d > 0, 1.0 / np.where(d > 0, d, 1.0), 0.0).astype(dtype))
-            self.P.append(_Csr(lev.P, dtype))
-            self.R.append(_Csr(sp.csr_matrix(lev.P).T, dtype))
+            self.inv_diag.append(np.where(d > 0, 1.0 / np.where(d > 0, d, 1.0), 0.0))
+            self.P.append(_Csr(lev.P))
+            self.R.append(_Csr(sp.csr_matrix(lev.P).T))
         Ac = sp.csr_matrix(ml.levels[-1].A).toarray()
-        self.coarse = np.linalg.pinv(0.5 * (Ac + Ac.T), hermitian=True).astype(dtype)
-        self.dtype = dtype
+        self.coarse = np.linalg.pinv(0.5 * (Ac + Ac.T), hermitian=True)
         self.info = {
             "setup_s": time.perf_counter() - t,
             "colours": [int(o[2].size - 1) for o in self.order] if self.colouring else None,
@@ -250,7 +245,7 @@ class AMGPreconditioner:
         return X
 
     def __call__(self, B: np.ndarray) -> np.ndarray:
-        B = np.ascontiguousarray(B, dtype=self.dtype)
+        B = np.ascontiguousarray(B, dtype=np.float64)
         vec = B.ndim == 1
-        X = self._cycle(0, B[:, None] if vec else B).astype(np.float64)
+        X = self._cycle(0, B[:, None] if vec else B)
         return X[:, 0] if vec else X
