@@ -31,10 +31,10 @@ CACHE = HERE / ".cache"
 
 
 def build_state(n: int, path: Path) -> None:
-    from beadpack.analysis import analyse
-    from beadpack.contact import ContactLaw
-    from beadpack.io import save_packing
-    from beadpack.protocols import compress_gas
+    from beadpack.engine.contact_law import ContactLaw
+    from beadpack.io.hdf5 import save_packing
+    from beadpack.protocols.gas import compress_gas
+    from beadpack.structure.microstructure import analyse
 
     t0 = time.perf_counter()
     # a timing state needs density and contacts, not a converged equilibrium
@@ -88,8 +88,9 @@ def main() -> None:
     if args.rebuild or not state.exists():
         build_state(args.n, state)
 
-    from beadpack.analysis import analyse
-    from beadpack.io import export_lammps_data, load_packing
+    from beadpack.io.hdf5 import load_packing
+    from beadpack.io.lammps import export_lammps_data
+    from beadpack.structure.microstructure import analyse
 
     p = load_packing(state)
     rec = analyse(p)

@@ -27,8 +27,10 @@ import warnings
 
 import numpy as np
 
-from beadpack.elasticity import HAVE_CHOLMOD, assemble, moduli
-from beadpack.lattice import fcc
+from beadpack.elastic.assembly import assemble
+from beadpack.elastic.moduli import moduli
+from beadpack.elastic.solvers import HAVE_CHOLMOD
+from beadpack.protocols.lattice import fcc
 
 
 def diluted_fcc(n: int, pressure: float = 1e6, z_target: float = 7.0, seed: int = 0):
@@ -56,8 +58,8 @@ def replicate(p, k: int = 2):
     A periodic equilibrium tiled by its own period is an equilibrium of the larger cell, with the
     same contact network statistics, so it stands in for a real packing k³ times larger.
     """
-    from beadpack.neighbours import build_pairs
-    from beadpack.state import Packing
+    from beadpack.engine.neighbours import build_pairs
+    from beadpack.engine.state import Packing
 
     n = p.n
     shifts = np.array([[a, b, c] for a in range(k) for b in range(k) for c in range(k)], float) * p.L
@@ -109,7 +111,7 @@ def main(argv=None):
     states = []
     if args.state:
         if args.state.endswith(".h5"):
-            from beadpack.io import load_packing
+            from beadpack.io.hdf5 import load_packing
 
             p0 = load_packing(args.state)
             if args.replicate > 1:

@@ -19,9 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from beadpack.analysis import analyse
-from beadpack.io import save_packing
-from beadpack.protocols import prepare
+from beadpack.io.hdf5 import save_packing
+from beadpack.protocols.series import prepare
+from beadpack.structure.microstructure import analyse
 
 TARGETS = {
     "A": "Φ 0.634–0.640, z* 5.9–6.15, x0 ≤ 3 %",
@@ -70,7 +70,7 @@ def main() -> None:
     ap.add_argument("--out", default="results/prepare")
     args = ap.parse_args()
     Path(args.out).mkdir(parents=True, exist_ok=True)
-    from beadpack.protocols import FAST_CUNDALL
+    from beadpack.protocols.stages import FAST_CUNDALL
 
     table = {}
     for s in args.series:

@@ -64,11 +64,14 @@ def _recipes(n: int, seed: int) -> list[tuple[str, object, list]]:
     C is :func:`beadpack.protocols.vibrate` applied to the A state, as ``prepare("C")`` does (A's "friction on"
     stage is a no-op there: T = 0 after a frictionless assembly).
     """
-    from beadpack.cell import CellControl
-    from beadpack.contact import ContactLaw
-    from beadpack.equilibrium import EquilibriumCriteria
-    from beadpack.minimize import minimize_enthalpy
-    from beadpack.protocols import GAS_INERTIA, QUASISTATIC_INERTIA, CRecipe, granular_gas, set_friction, vibrate
+    from beadpack.engine.cell import CellControl
+    from beadpack.engine.contact_law import ContactLaw
+    from beadpack.engine.equilibrium import EquilibriumCriteria
+    from beadpack.engine.minimize import minimize_enthalpy
+    from beadpack.protocols.compression import set_friction
+    from beadpack.protocols.gas import granular_gas
+    from beadpack.protocols.stages import GAS_INERTIA, QUASISTATIC_INERTIA
+    from beadpack.protocols.vibration import CRecipe, vibrate
 
     def gas(mu: float):
         return lambda: granular_gas(n, 0.45, seed=seed, law=ContactLaw(mu=mu))
@@ -117,9 +120,10 @@ def _label(P: float) -> str:
 
 def build_states(n: int, seed: int, budget: float, t_start: float, chunk: int = 50_000) -> bool:
     """Build the missing states, checkpointing every ``chunk`` steps; False if the budget ran out first."""
-    from beadpack.analysis import analyse
-    from beadpack.io import load_packing, save_packing
-    from beadpack.protocols import FAST_CUNDALL, equilibrate, release_sliding
+    from beadpack.io.hdf5 import load_packing, save_packing
+    from beadpack.protocols.sliding import release_sliding
+    from beadpack.protocols.stages import FAST_CUNDALL, equilibrate
+    from beadpack.structure.microstructure import analyse
 
     for name, source, stages in _recipes(n, seed):
         path = _state_path(n, name)
@@ -205,9 +209,10 @@ def _tests() -> list[tuple[str, str, dict]]:
 
 
 def run_tests(n: int, budget: float, t_start: float) -> bool:
-    from beadpack.io import load_packing
-    from beadpack.protocols import set_friction
-    from beadpack.triaxial import triaxial_test, write_outputs
+    from beadpack.experiments.triaxial import triaxial_test
+    from beadpack.experiments.triaxial_output import write_outputs
+    from beadpack.io.hdf5 import load_packing
+    from beadpack.protocols.compression import set_friction
 
     for name, state, kw in _tests():
         out = _result_path(n, name)
@@ -241,7 +246,8 @@ def _fmt(v, spec=".3g") -> str:
 
 
 def report(n: int) -> dict:
-    from beadpack.triaxial import fit_power_law, plot_thresholds
+    from beadpack.experiments.triaxial_curves import fit_power_law
+    from beadpack.experiments.triaxial_output import plot_thresholds
 
     res = {name: _load(n, name) for name, _, _ in _tests()}
     summary: dict = {"n": n}

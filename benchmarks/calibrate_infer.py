@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from beadpack.campaign import read_results
-from beadpack.infer import cross_validate, fit_calibration, save_calibration
+from beadpack.study.infer import cross_validate, fit_calibration, save_calibration
+from beadpack.study.tables import read_results
 
 HERE = Path(__file__).resolve().parent
 DEFAULT = HERE.parent / "src" / "beadpack" / "data" / "calibration_default.json"

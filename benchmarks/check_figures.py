@@ -15,8 +15,8 @@ import argparse
 
 import numpy as np
 
-from beadpack.campaign import read_results
-from beadpack.plots import fit_zero
+from beadpack.study.figures import fit_zero
+from beadpack.study.tables import read_results
 
 
 def main() -> None:

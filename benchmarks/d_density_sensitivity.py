@@ -16,11 +16,13 @@ import json
 import math
 import time
 
-from beadpack import protocols as pr
-from beadpack.analysis import analyse
-from beadpack.cell import CellControl
-from beadpack.contact import ContactLaw
-from beadpack.equilibrium import EquilibriumCriteria
+from beadpack.engine.cell import CellControl
+from beadpack.engine.contact_law import ContactLaw
+from beadpack.engine.equilibrium import EquilibriumCriteria
+from beadpack.protocols.gas import granular_gas
+from beadpack.protocols.sliding import release_sliding
+from beadpack.protocols.stages import FAST_CUNDALL, GAS_INERTIA, QUASISTATIC_INERTIA, equilibrate
+from beadpack.structure.microstructure import analyse
 
 VARIANTS = [
     {},
@@ -39,17 +41,17 @@ VARIANTS = [
 ]
 
 
-def run(n: int, pressure: float, seed: int, inertia=pr.GAS_INERTIA, velocity=0.1, phi0=0.45, zeta=0.98) -> dict:
+def run(n: int, pressure: float, seed: int, inertia=GAS_INERTIA, velocity=0.1, phi0=0.45, zeta=0.98) -> dict:
     t0 = time.perf_counter()
     v = velocity * math.sqrt(1e-3 * 1e3 / 2500.0)
-    p = pr.granular_gas(n, phi0, seed=seed, law=ContactLaw(mu=0.3, zeta=zeta), velocity=v)
+    p = granular_gas(n, phi0, seed=seed, law=ContactLaw(mu=0.3, zeta=zeta), velocity=v)
     loose = EquilibriumCriteria().scaled(100.0)
-    pr.equilibrate(p, CellControl.isotropic(pressure, inertia=inertia), name="gas", cundall=0.0,
+    equilibrate(p, CellControl.isotropic(pressure, inertia=inertia), name="gas", cundall=0.0,
                    max_steps=3_000_000, criteria=loose)  # fmt: skip
     p.law = ContactLaw(mu=0.3)
-    pr.equilibrate(p, CellControl.isotropic(pressure, inertia=pr.QUASISTATIC_INERTIA), name="equilibrate",
-                   cundall=pr.FAST_CUNDALL, max_steps=3_000_000)  # fmt: skip
-    pr.release_sliding(p, pressure, seed=seed)
+    equilibrate(p, CellControl.isotropic(pressure, inertia=QUASISTATIC_INERTIA), name="equilibrate",
+                   cundall=FAST_CUNDALL, max_steps=3_000_000)  # fmt: skip
+    release_sliding(p, pressure, seed=seed)
     r = analyse(p, series="D")
     keys = ("phi", "z", "z_star", "x0", "x2")
     return {"seconds": round(time.perf_counter() - t0, 1), **{k: round(r[k], 4) for k in keys}}

@@ -15,9 +15,9 @@ from pathlib import Path
 
 import pandas as pd
 
-from beadpack.analysis import analyse
-from beadpack.io import load_packing
-from beadpack.plots import make_figures
+from beadpack.io.hdf5 import load_packing
+from beadpack.structure.microstructure import analyse
+from beadpack.study.figures import make_figures
 
 
 def cycle_table(folder: Path) -> pd.DataFrame:

@@ -17,11 +17,11 @@ import ast
 import json
 from pathlib import Path
 
-from beadpack.analysis import sliding_count
-from beadpack.cell import CellControl
-from beadpack.equilibrium import equilibrium_report
-from beadpack.io import load_packing, save_packing
-from beadpack.protocols import unload_sliding
+from beadpack.engine.cell import CellControl
+from beadpack.engine.equilibrium import equilibrium_report
+from beadpack.engine.network import sliding_count
+from beadpack.io.hdf5 import load_packing, save_packing
+from beadpack.protocols.sliding import unload_sliding
 
 
 def main() -> None:

@@ -17,9 +17,12 @@ import json
 import time
 from pathlib import Path
 
-from beadpack.analysis import analyse
-from beadpack.io import load_packing, save_packing
-from beadpack.protocols import CRecipe, compress_to, prepare, release_sliding, set_friction, vibrate
+from beadpack.io.hdf5 import load_packing, save_packing
+from beadpack.protocols.compression import compress_to, set_friction
+from beadpack.protocols.series import prepare
+from beadpack.protocols.sliding import release_sliding
+from beadpack.protocols.vibration import CRecipe, vibrate
+from beadpack.structure.microstructure import analyse
 
 P = 10e3
 

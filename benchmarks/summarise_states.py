@@ -18,10 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
-from beadpack.analysis import analyse
-from beadpack.cell import CellControl
-from beadpack.equilibrium import equilibrium_report
-from beadpack.io import load_packing
+from beadpack.engine.cell import CellControl
+from beadpack.engine.equilibrium import equilibrium_report
+from beadpack.io.hdf5 import load_packing
+from beadpack.structure.microstructure import analyse
 
 KEYS = ("phi", "z", "z_star", "x0", "x2", "H_per_dof", "mobilized_fraction")
 

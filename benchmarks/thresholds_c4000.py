@@ -18,9 +18,11 @@ import time
 import warnings
 from pathlib import Path
 
-from beadpack.io import load_packing, save_packing
-from beadpack.protocols import compress_to
-from beadpack.triaxial import fit_power_law, plot_thresholds, triaxial_test
+from beadpack.experiments.triaxial import triaxial_test
+from beadpack.experiments.triaxial_curves import fit_power_law
+from beadpack.experiments.triaxial_output import plot_thresholds
+from beadpack.io.hdf5 import load_packing, save_packing
+from beadpack.protocols.compression import compress_to
 
 LEVELS = [10e3, 31.6228e3, 100e3, 316.228e3, 1e6]
 

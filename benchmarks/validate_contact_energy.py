@@ -13,10 +13,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from beadpack.cell import CellControl  # noqa: E402
-from beadpack.contact import ContactLaw  # noqa: E402
-from beadpack.dynamics import Simulation  # noqa: E402
-from beadpack.protocols import granular_gas  # noqa: E402
+from beadpack.engine.cell import CellControl  # noqa: E402
+from beadpack.engine.contact_law import ContactLaw  # noqa: E402
+from beadpack.engine.dynamics import Simulation  # noqa: E402
+from beadpack.protocols.gas import granular_gas  # noqa: E402
 from test_contact import rotation_error  # noqa: E402
 
 

@@ -19,11 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
-from beadpack.cell import CellControl
-from beadpack.dynamics import Simulation
-from beadpack.io import load_packing, save_packing
-from beadpack.material import strain_rate_for_inertia
-from beadpack.protocols import compress_gas
+from beadpack.core.material import strain_rate_for_inertia
+from beadpack.engine.cell import CellControl
+from beadpack.engine.dynamics import Simulation
+from beadpack.io.hdf5 import load_packing, save_packing
+from beadpack.protocols.gas import compress_gas
 
 CACHE = Path(__file__).resolve().parent / ".cache"
 

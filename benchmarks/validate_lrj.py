@@ -8,8 +8,8 @@ from __future__ import annotations
 import sys
 import warnings
 
-from beadpack.elasticity import moduli
-from beadpack.io import load_packing
+from beadpack.elastic.moduli import moduli
+from beadpack.io.hdf5 import load_packing
 
 
 def main(paths: list[str]) -> None:

@@ -16,10 +16,10 @@ import time
 
 import numpy as np
 
-from beadpack.elasticity import moduli
-from beadpack.io import load_packing
-from beadpack.protocols import compress_gas
-from beadpack.strainprobe import probe_stiffness
+from beadpack.elastic.moduli import moduli
+from beadpack.experiments.strainprobe import probe_stiffness
+from beadpack.io.hdf5 import load_packing
+from beadpack.protocols.gas import compress_gas
 
 
 def main() -> None:

@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from beadpack.elasticity import moduli
-from beadpack.io import load_packing
+from beadpack.elastic.moduli import moduli
+from beadpack.io.hdf5 import load_packing
 
 
 def one(path: Path, frictionless: bool = False) -> dict:

@@ -8,31 +8,23 @@ import math
 import numpy as np
 import pytest
 
-from beadpack.analysis import (
-    RECORD_KEYS,
-    analyse,
+from beadpack.core.errors import ParameterError
+from beadpack.core.material import GLASS
+from beadpack.engine.contact_law import ContactLaw
+from beadpack.engine.hertz import hertz_force
+from beadpack.engine.neighbours import build_pairs
+from beadpack.engine.network import (
     backbone_contacts,
-    bond_order,
-    dz2_star,
-    fabric_anisotropy,
-    fabric_tensor,
-    force_indeterminacy,
-    force_pdf,
-    gap_coordination,
     mobilization_histogram,
     mobilized_fraction,
     rattlers,
-    reduced_moment,
-    reduced_moment_tilde,
     sliding_count,
-    steinhardt,
-    z_2star,
 )
-from beadpack.contact import ContactLaw, hertz_force
-from beadpack.errors import ParameterError
-from beadpack.material import GLASS
-from beadpack.neighbours import build_pairs
-from beadpack.state import Packing
+from beadpack.engine.state import Packing
+from beadpack.structure.coordination import dz2_star, force_indeterminacy, z_2star
+from beadpack.structure.forces import force_pdf, reduced_moment, reduced_moment_tilde
+from beadpack.structure.geometry import bond_order, fabric_anisotropy, fabric_tensor, gap_coordination, steinhardt
+from beadpack.structure.microstructure import RECORD_KEYS, analyse
 
 A = 1.0e-3  # diameter (m)
 DELTA = 1.0e-3  # overlap / a of the lattice contacts

@@ -21,15 +21,18 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from beadpack import campaign as cp
-from beadpack.campaign import CampaignError, SpecError, load_spec, parse_spec, run_campaign
+from beadpack.study import steps as steps_module
+from beadpack.study.runner import run_campaign
+from beadpack.study.spec import CampaignError, SpecError, load_spec, parse_spec
+from beadpack.study.steps import _execute_step, code_fingerprint
+from beadpack.study.tables import flatten, summary_markdown
 
 HERE = Path(__file__).resolve().parent
 
 
 def fcc_prepare(series: str, n: int, pressure: float, *, seed: int = 0):
     """Test recipe: a 32-grain FCC lattice in equilibrium at ``pressure`` (frictionless for A0)."""
-    from beadpack.lattice import fcc
+    from beadpack.protocols.lattice import fcc
 
     if n != 32:
         raise ValueError("fcc_prepare makes 32 grains")
@@ -146,7 +149,7 @@ def test_examples_are_valid():
 def test_cli_style_exit_on_bad_spec(tmp_path):
     spec = tmp_path / "bad.toml"
     spec.write_text('n = -1\nsamples = 1\nseries = ["D"]\npressure = [1e5]\noutput = "%s"\n' % (tmp_path / "o"))
-    r = subprocess.run([sys.executable, "-m", "beadpack.campaign", str(spec), "--no-progress"],
+    r = subprocess.run([sys.executable, "-m", "beadpack.cli", "campaign", str(spec), "--no-progress"],
                        capture_output=True, text=True, timeout=120)  # fmt: skip
     assert r.returncode == 2
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
@@ -197,7 +200,7 @@ def test_tiny_campaign_table(reference):
     # eq. (22) and eq. (25) hold row by row
     nu = (3 * std.B - 2 * std.G) / (6 * std.B + 2 * std.G)
     assert np.allclose(std.nu, nu, rtol=1e-10)
-    from beadpack.material import GLASS
+    from beadpack.core.material import GLASS
 
     assert np.allclose(std.b_r, std.B / (GLASS.E_tilde ** (2 / 3) * std.pressure ** (1 / 3)), rtol=1e-6)
     # Hertz: moduli grow as P^(1/3) at fixed structure; the P path 1 -> 2 -> 1 MPa returns to the start
@@ -216,7 +219,7 @@ def test_tiny_campaign_table(reference):
     assert {"B_mean", "B_sd", "z_star_mean"} <= set(summ.columns)
     assert (out / "results.csv").is_file() and (out / "summary.csv").is_file()
     assert (out / "states" / "A0" / "s01" / "L03.h5").is_file()
-    md = cp.summary_markdown(out).splitlines()
+    md = summary_markdown(out).splitlines()
     assert md[0].startswith("| series | variant |") and len(md) == 2 + len(summ)
     # no wall-clock columns: identical runs give identical tables
     assert not [c for c in df.columns if c.endswith(("seconds", "_s", "wall_time"))]
@@ -230,7 +233,7 @@ def test_kill_and_resume_recomputes_nothing(reference, tmp_path, monkeypatch):
     _, ref, ref_df = reference
     out = tmp_path / "out"
     spec = write_spec(tmp_path, out)
-    real = cp._execute_step
+    real = _execute_step
     calls: list[str] = []
     k = 7
 
@@ -240,7 +243,7 @@ def test_kill_and_resume_recomputes_nothing(reference, tmp_path, monkeypatch):
         calls.append(task["id"])
         return real(task, out_dir)
 
-    monkeypatch.setattr(cp, "_execute_step", dying)
+    monkeypatch.setattr(steps_module, "_execute_step", dying)
     with pytest.raises(_Killed):
         run_campaign(spec, workers=0, progress=False)
     first = list(calls)
@@ -251,7 +254,7 @@ def test_kill_and_resume_recomputes_nothing(reference, tmp_path, monkeypatch):
         calls.append(task["id"])
         return real(task, out_dir)
 
-    monkeypatch.setattr(cp, "_execute_step", counting)
+    monkeypatch.setattr(steps_module, "_execute_step", counting)
     res = run_campaign(spec, workers=0, progress=False)
     assert res["resumed"] and res["skipped"] == k and res["ran"] == ref["steps"] - k
     assert not set(calls) & set(first), "a finished step was recomputed"
@@ -265,7 +268,7 @@ def test_kill_and_resume_recomputes_nothing(reference, tmp_path, monkeypatch):
     assert calls == [] and res3["skipped"] == ref["steps"]
     # every record names the code that computed it; a resume under other code says so
     rec = json.loads((out / "steps" / "A0" / "s01" / "L01_moduli.json").read_text())
-    assert rec["code"] == cp.code_fingerprint()
+    assert rec["code"] == code_fingerprint()
     meta = json.loads((out / "campaign.json").read_text())
     (out / "campaign.json").write_text(json.dumps({**meta, "code": "0" * 64}))
     with pytest.warns(UserWarning, match="code changed since this campaign started"):
@@ -276,20 +279,20 @@ def test_kill_and_resume_recomputes_nothing(reference, tmp_path, monkeypatch):
 def test_failing_step_is_reported_and_resumable(tmp_path, monkeypatch):
     out = tmp_path / "out"
     spec = write_spec(tmp_path, out)
-    real = cp._execute_step
+    real = _execute_step
 
     def bad(task, out_dir):
         if task["id"] == "A0/s01/L02_pressure":
             raise RuntimeError("boom")
         return real(task, out_dir)
 
-    monkeypatch.setattr(cp, "_execute_step", bad)
+    monkeypatch.setattr(steps_module, "_execute_step", bad)
     with pytest.raises(CampaignError, match=r"1 step\(s\) failed, first A0/s01/L02_pressure: RuntimeError: boom"):
         run_campaign(spec, workers=0, progress=False)
     log = (out / "campaign.log").read_text()
     assert "FAIL A0/s01/L02_pressure" in log and "BLOCKED A0/s01/L03_pressure" in log
     assert (out / "steps" / "A0" / "s02" / "L03_moduli.json").is_file()  # the other chain finished
-    monkeypatch.setattr(cp, "_execute_step", real)
+    monkeypatch.setattr(steps_module, "_execute_step", real)
     res = run_campaign(spec, workers=0, progress=False)
     assert res["rows"] == 12
 
@@ -332,7 +335,7 @@ def test_sigkill_and_resume_subprocess(reference, tmp_path):
     out = tmp_path / "out"
     spec = write_spec(tmp_path, out)
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(HERE), os.environ.get("PYTHONPATH", "")])}
-    cmd = [sys.executable, "-m", "beadpack.campaign", str(spec), "--workers", "2", "--no-progress"]
+    cmd = [sys.executable, "-m", "beadpack.cli", "campaign", str(spec), "--workers", "2", "--no-progress"]
     proc = subprocess.Popen(cmd, env=env, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         deadline = time.time() + 120
@@ -356,7 +359,7 @@ def test_sigkill_and_resume_subprocess(reference, tmp_path):
 
 
 def test_flatten_rules():
-    flat = cp.flatten({
+    flat = flatten({
         "a": 1, "m": [[1, 2, 3], [4, 5, 6], [7, 8, 9]], "v": [1.0, 2.0], "long": list(range(40)),
         "d": {"x": None, "seconds": 3.0}, "seconds": 1.0, "solver_info": {"factor_s": 0.1, "iterations": 4},
     })  # fmt: skip

@@ -7,7 +7,7 @@ import pytest
 from typer.testing import CliRunner
 
 from beadpack.cli import app
-from beadpack.io import load_packing
+from beadpack.io.hdf5 import load_packing
 
 runner = CliRunner()
 

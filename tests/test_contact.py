@@ -5,9 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from beadpack.contact import NCOL, ContactLaw, hertz_force, hertz_stiffness, hertz_stiffness_from_force, pair_forces
-from beadpack.errors import ParameterError
-from beadpack.material import GLASS, Material
+from beadpack.core.errors import ParameterError
+from beadpack.core.material import GLASS, Material
+from beadpack.engine.contact_law import ContactLaw
+from beadpack.engine.hertz import hertz_force, hertz_stiffness, hertz_stiffness_from_force
+from beadpack.engine.pair_kernel import NCOL, pair_forces
 
 A = 1e-3  # diameter
 R = 0.5 * A

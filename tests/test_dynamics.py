@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
-from beadpack.cell import CellControl
-from beadpack.contact import ContactLaw
-from beadpack.dynamics import Simulation
-from beadpack.errors import NumericalBlowUp, ParameterError
-from beadpack.io import load_packing, save_packing
-from beadpack.protocols import granular_gas
+from beadpack.core.errors import NumericalBlowUp, ParameterError
+from beadpack.engine.cell import CellControl
+from beadpack.engine.contact_law import ContactLaw
+from beadpack.engine.dynamics import Simulation
+from beadpack.io.hdf5 import load_packing, save_packing
+from beadpack.protocols.gas import granular_gas
 
 
 def dense_gas(mu, n=500, seed=3):

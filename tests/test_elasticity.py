@@ -10,12 +10,20 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from beadpack import elasticity as el
-from beadpack.contact import ContactLaw, hertz_force
-from beadpack.elasticity import HAVE_CHOLMOD, HAVE_PYAMG, assemble, moduli, rotate_voigt_stiffness, spectrum
-from beadpack.errors import NotEquilibrated, ParameterError, SingularBackbone
-from beadpack.lattice import _newton_polish, add_tangential_self_stress, fcc, relaxed_random, simple_cubic
-from beadpack.material import GLASS
+from beadpack.core.errors import NotEquilibrated, ParameterError, SingularBackbone
+from beadpack.core.material import GLASS
+from beadpack.elastic.amg import HAVE_PYAMG
+from beadpack.elastic.assembly import assemble
+from beadpack.elastic.corrections import _FullSolve
+from beadpack.elastic.moduli import moduli
+from beadpack.elastic.nullspace import _mechanism_check, _reduce
+from beadpack.elastic.solvers import HAVE_CHOLMOD, _make_solver
+from beadpack.elastic.spectrum import spectrum
+from beadpack.elastic.stiffness import _block_diag, _tangent_frame, strain_map
+from beadpack.elastic.tensors import rotate_voigt_stiffness
+from beadpack.engine.contact_law import ContactLaw
+from beadpack.engine.hertz import hertz_force
+from beadpack.protocols.lattice import _newton_polish, add_tangential_self_stress, fcc, relaxed_random, simple_cubic
 
 SOLVERS = ["cg"] + (["amg"] if HAVE_PYAMG else []) + (["cholmod"] if HAVE_CHOLMOD else [])
 
@@ -196,7 +204,7 @@ def test_amg_and_cg_agree(rand_t, frictionless):
 def test_rigid_body_modes_are_null_vectors_of_K(rand_t):
     # the AMG coarse spaces: rigid translations and rotations (grains turning with the cluster) of a
     # cluster cost no energy, so K·B vanishes on grains whose contacts all lie inside it
-    from beadpack.multigrid import rigid_body_modes
+    from beadpack.elastic.amg import rigid_body_modes
 
     sysm = assemble(rand_t)
     b = sysm.backbone
@@ -352,7 +360,7 @@ def test_matrix_prediction_matches_relaxation(rand0):
 
 def _generalized_load(c, radius_i, radius_j, U_i, U_j, eps, KT):
     """ᵀG f at the displaced configuration, forces carried by the contact frame as in the DEM kernel."""
-    A = el.strain_map(c.branch)
+    A = strain_map(c.branch)
     ui, wi = U_i[:, :3], U_i[:, 3:] / radius_i[:, None]
     uj, wj = U_j[:, :3], U_j[:, 3:] / radius_j[:, None]
     r = c.branch + uj - ui - np.einsum("mab,b->ma", A, eps)
@@ -375,7 +383,7 @@ def _generalized_load(c, radius_i, radius_j, U_i, U_j, eps, KT):
     Pu_i, Pu_j = f, -f
     Pw_i = (li / radius_i)[:, None] * np.cross(n, f)
     Pw_j = (lj / radius_j)[:, None] * np.cross(n, f)
-    Pe = np.einsum("mai,ma->i", el.strain_map(r), f)
+    Pe = np.einsum("mai,ma->i", strain_map(r), f)
     return Pu_i, Pw_i, Pu_j, Pw_j, Pe
 
 
@@ -410,7 +418,7 @@ def test_geometric_stiffness_finite_differences(rand_t):
     assert err1 > 30 * err2  # K⁽²⁾ is what closes the gap
     # the non-symmetric solve (GMRES preconditioned by K⁽¹⁾) gives the dense Schur complement
     r = moduli(rand_t, geometric=True)
-    red = el._reduce(sysm, "eliminate")
+    red = _reduce(sysm, "eliminate")
     Cd = (sysm.K_ee - red.K_eu @ np.linalg.solve(red.K.toarray(), red.K_ue)) / rand_t.volume
     assert np.allclose(r.C, Cd, rtol=0, atol=1e-9 * np.abs(Cd).max())
     assert 1e-5 < np.abs(r.C - moduli(rand_t).C).max() / np.abs(Cd).max() < 0.1
@@ -437,22 +445,22 @@ def test_receding_and_slip_corrections(rand0, rand_t):
 def test_receding_first_order_matches_exact(rand_t):
     # A2 is the first-order term: compare with the exact solution of (K + ΔK) U = F for one load direction
     sysm = assemble(rand_t)
-    red = el._reduce(sysm, "eliminate")
-    slv = el._make_solver(red.K, red.groups, "cg")
+    red = _reduce(sysm, "eliminate")
+    slv = _make_solver(red.K, red.groups, "cg")
     X = slv.solve(red.K_ue)
     C_om = sysm.K_ee - red.K_ue.T @ X
-    fs = el._FullSolve(sysm, red, slv, X, C_om)
+    fs = _FullSolve(sysm, red, slv, X, C_om)
     sig = -np.array([1.0, 1.0, 1.0, 0, 0, 0]) / math.sqrt(3)
     b = np.concatenate([np.zeros(fs.nr), sysm.volume * sig])
     U0 = fs(b)
     c = sysm.contacts
-    t1, _ = el._tangent_frame(c.normal, c.T)
+    t1, _ = _tangent_frame(c.normal, c.T)
     g = fs.contact_disp(U0[:, None])[:, :, 0]
     rec = np.einsum("ma,ma->m", c.normal, g) < 0
     coef = np.where(rec, np.linalg.norm(c.T, axis=1) / (3 * c.N) * sysm.K_N, 0.0)
     dk = coef[:, None, None] * t1[:, :, None] * c.normal[:, None, :]
     Gf = sp.hstack([sysm.G_u @ red.Q, sp.csr_matrix(sysm.G_e)]).tocsr()
-    dK = (Gf.T @ el._block_diag(dk) @ Gf).toarray()
+    dK = (Gf.T @ _block_diag(dk) @ Gf).toarray()
     Kf = np.block([[red.K.toarray(), red.K_ue], [red.K_eu, sysm.K_ee]])
     exact = np.linalg.solve(Kf + dK, b)
     first = -fs(dK @ U0)
@@ -478,11 +486,11 @@ def test_sliding_contacts(rand_t):
         assert r.S[k, k] >= base.S[k, k] * (1 - 1e-12)
     # exact check of one column against a dense solve with the loading block on the active contacts
     sysm = assemble(q)
-    red = el._reduce(sysm, "eliminate")
+    red = _reduce(sysm, "eliminate")
     mu = q.law.mu
     cb = sysm.contacts
     idx = np.flatnonzero(np.linalg.norm(cb.T, axis=1) >= mu * cb.N * (1 - 1e-6))
-    t1, _ = el._tangent_frame(cb.normal, cb.T)
+    t1, _ = _tangent_frame(cb.normal, cb.T)
     Gf = sp.hstack([sysm.G_u @ red.Q, sp.csr_matrix(sysm.G_e)]).tocsr()
     Kf = np.block([[red.K.toarray(), red.K_ue], [red.K_eu, sysm.K_ee]])
     nr = red.K.shape[0]
@@ -501,7 +509,7 @@ def test_sliding_contacts(rand_t):
             dk[act] = (
                 t1[act, :, None] * (mu * cb.K_N[act, None] * cb.normal[act] - cb.K_T[act, None] * t1[act])[:, None, :]
             )
-            x_new = np.linalg.solve(Kf + (Gf.T @ el._block_diag(dk) @ Gf).toarray(), b)
+            x_new = np.linalg.solve(Kf + (Gf.T @ _block_diag(dk) @ Gf).toarray(), b)
             if np.allclose(x_new, x, rtol=0, atol=1e-14 * np.abs(x).max()):
                 break
             x = x_new
@@ -562,11 +570,11 @@ def test_unloaded_mechanism_is_deflated_and_a_loaded_one_raises():
     z = rng.standard_normal(n)
     loads = Q[:, 1:7] @ rng.standard_normal((6, 6))  # orthogonal to m
     found: list = []
-    el._mechanism_check(K, Solver(), pinv @ (K @ z), z, sysm, red, 1.0, loads, found)
+    _mechanism_check(K, Solver(), pinv @ (K @ z), z, sysm, red, 1.0, loads, found)
     assert len(found) == 1 and abs(abs(found[0] @ m) - 1.0) < 1e-10
     # the same check passes once the mechanism is known
     z2 = rng.standard_normal(n)
-    assert el._mechanism_check(K, Solver(), pinv @ (K @ z2), z2, sysm, red, 1.0, loads, found) < 1e-10
+    assert _mechanism_check(K, Solver(), pinv @ (K @ z2), z2, sysm, red, 1.0, loads, found) < 1e-10
     # a load with a component along the mechanism: a singular backbone
     with pytest.raises(SingularBackbone, match="coupling to the loads"):
-        el._mechanism_check(K, Solver(), pinv @ (K @ z), z, sysm, red, 1.0, loads + 0.1 * m[:, None], [])
+        _mechanism_check(K, Solver(), pinv @ (K @ z), z, sysm, red, 1.0, loads + 0.1 * m[:, None], [])

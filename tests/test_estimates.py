@@ -7,11 +7,15 @@ import math
 import numpy as np
 import pytest
 
-from beadpack import estimates as est
-from beadpack.elasticity import moduli
-from beadpack.errors import ParameterError
-from beadpack.lattice import add_tangential_self_stress, fcc, relaxed_random
-from beadpack.material import GLASS, Material
+from beadpack.core.errors import ParameterError
+from beadpack.core.material import GLASS, Material
+from beadpack.elastic.effective_medium import effective_medium
+from beadpack.elastic.estimates import estimates, g_a, reduced_moduli, state_statistics, wave_speeds
+from beadpack.elastic.lrj import lrj
+from beadpack.elastic.moduli import moduli
+from beadpack.elastic.reuss import reuss_average, reuss_isotropic
+from beadpack.elastic.voigt import voigt_average, voigt_isotropic
+from beadpack.protocols.lattice import add_tangential_self_stress, fcc, relaxed_random
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +34,7 @@ def isotropic_C(B, G):
 
 def test_effective_medium_ratios():
     # ν = 0.3: α_T = 1.4/1.7; G^e/B^e = (6 + 9α_T)/10 = 1.341, ν^e = 6(1−α_T)/(26 + 9α_T) = 0.0317 (eqs. 23–24)
-    em = est.effective_medium(6.0, 0.64, 1e5, GLASS)
+    em = effective_medium(6.0, 0.64, 1e5, GLASS)
     assert em["G_e"] / em["B_e"] == pytest.approx(1.3412, abs=1e-4)
     assert em["nu_e"] == pytest.approx(0.0317, abs=1e-4)
     B, G = em["B_e"], em["G_e"]
@@ -38,11 +42,11 @@ def test_effective_medium_ratios():
     assert em["nu_e_consistent"] == pytest.approx((3 * B - 2 * G) / (6 * B + 2 * G), rel=1e-12)
     assert em["nu_e_consistent"] == pytest.approx(0.0366, abs=1e-4)
     # B^e = ½ (zΦẼ/3π)^(2/3) P^(1/3): scaling with zΦ and P
-    em2 = est.effective_medium(12.0, 0.64, 8e5, GLASS)
+    em2 = effective_medium(12.0, 0.64, 8e5, GLASS)
     assert em2["B_e"] / B == pytest.approx(2 ** (2 / 3) * 2, rel=1e-12)
     assert B == pytest.approx(0.5 * (6 * 0.64 * GLASS.E_tilde / (3 * math.pi)) ** (2 / 3) * 1e5 ** (1 / 3))
     with pytest.raises(ParameterError, match="phi"):
-        est.effective_medium(6, 1.5, 1e5)
+        effective_medium(6, 1.5, 1e5)
 
 
 def test_fcc_effective_medium_is_exact_to_order_h():
@@ -58,21 +62,21 @@ def test_fcc_effective_medium_is_exact_to_order_h():
     # Z(α) = 1 for equal forces, so the isotropic Voigt/Reuss forms collapse on B^e
     assert e["B_voigt_iso"] == pytest.approx(e["B_e"], rel=1e-12)
     assert e["B_reuss_paper"] == pytest.approx(e["B_e"], rel=1e-12)
-    st = est.state_statistics(p)
+    st = state_statistics(p)
     assert (st.z, st.z_star, st.x0, st.dz2_star, st.Z_1_3) == (12.0, 12.0, 0.0, 0.0, pytest.approx(1.0))
 
 
 def test_voigt_reuss_averages_of_isotropic_tensor():
     B, G = 3.0e8, 1.7e8
     C = isotropic_C(B, G)
-    assert est.voigt_average(C) == pytest.approx((B, G), rel=1e-12)
-    assert est.reuss_average(np.linalg.inv(C)) == pytest.approx((B, G), rel=1e-12)
+    assert voigt_average(C) == pytest.approx((B, G), rel=1e-12)
+    assert reuss_average(np.linalg.inv(C)) == pytest.approx((B, G), rel=1e-12)
     # Hill: the Reuss projection of S never exceeds the Voigt projection of C
     rng = np.random.default_rng(0)
     A = rng.standard_normal((6, 6))
     C2 = C + 1e7 * A @ A.T
-    bv, gv = est.voigt_average(C2)
-    br, gr = est.reuss_average(np.linalg.inv(C2))
+    bv, gv = voigt_average(C2)
+    br, gr = reuss_average(np.linalg.inv(C2))
     assert br <= bv and gr <= gv
 
 
@@ -85,10 +89,10 @@ def test_lrj_closed_form():
         fac = 1 - 2 * rho + 2 * xi5
         b = 1 - 2 * (rho + rho * fac)
         g = 0.6 * (1 - aT) * b + 1.5 * aT * (b + 1.2 * (xi5 + xi5 * fac))
-        B, G = est.lrj(6.0, 0.0, 1.0, aT, form=form)
+        B, G = lrj(6.0, 0.0, 1.0, aT, form=form)
         assert (B, G) == pytest.approx((b, g), rel=1e-12)
-    assert est.lrj(6.0, 0.0, 1.0, aT, form="printed") == pytest.approx((0.939137, 0.636861), abs=2e-6)
-    assert est.lrj(6.0, 0.0, 1.0, aT) == est.lrj(6.0, 0.0, 1.0, aT, form="consistent")
+    assert lrj(6.0, 0.0, 1.0, aT, form="printed") == pytest.approx((0.939137, 0.636861), abs=2e-6)
+    assert lrj(6.0, 0.0, 1.0, aT) == lrj(6.0, 0.0, 1.0, aT, form="consistent")
     # the consistent form keeps 1 - 2ρ + 2ξ5 > 0 over the paper's states; the printed one does not at z* = 4.5
     z, dz2 = 4.5, 0.075 * 4.5**2
     r = (11 / 12 - z / 8) * (1 / z - 1 / z**2) + dz2 / (8 * z * z)
@@ -97,43 +101,43 @@ def test_lrj_closed_form():
         x = -3 * (11 / 13 - 3 * z / 26) * second - 261 * dz2 / (676 * z * z)
         assert sign * (1 - 2 * r + 2 * x) > 0
     with pytest.raises(ParameterError, match="form"):
-        est.lrj(6.0, 0.0, 1.0, aT, form="other")
+        lrj(6.0, 0.0, 1.0, aT, form="other")
     # at z* = 22/3 with no spread ξ5 = 0: the LRJ G/B ratio is the effective-medium one (6 + 9α_T)/10
-    B, G = est.lrj(22 / 3, 0.0, 1.0, aT)
+    B, G = lrj(22 / 3, 0.0, 1.0, aT)
     assert G / B == pytest.approx((6 + 9 * aT) / 10, rel=1e-12)
     # sensible range for the paper's states (z* from 4 to 7): below Voigt, positive, decreasing spread effect
     for z in (4.0, 4.5, 5.0, 6.0, 7.0):
-        Bl, Gl = est.lrj(z, 0.06 * z * z, 1.0, aT)
+        Bl, Gl = lrj(z, 0.06 * z * z, 1.0, aT)
         assert 0.5 < Bl <= 1.0
         assert 0.0 < Gl < (6 + 9 * aT) / 10
-    assert est.lrj(5.0, 2.0, 1.0, aT)[0] < est.lrj(5.0, 0.0, 1.0, aT)[0]
+    assert lrj(5.0, 2.0, 1.0, aT)[0] < lrj(5.0, 0.0, 1.0, aT)[0]
     with pytest.raises(ParameterError, match="z_star"):
-        est.lrj(0.0, 0.0, 1.0, aT)
+        lrj(0.0, 0.0, 1.0, aT)
 
 
 def test_scalar_helpers():
     mat = Material(E=70e9, nu=0.3, rho=2500.0)
-    vp, vs = est.wave_speeds(3e8, 2e8, 0.6, 2500.0)
+    vp, vs = wave_speeds(3e8, 2e8, 0.6, 2500.0)
     assert vs == pytest.approx(math.sqrt(2e8 / 1500.0))
     assert vp == pytest.approx(math.sqrt((3e8 + 4 * 2e8 / 3) / 1500.0))
-    b_r, g_r = est.reduced_moduli(3e8, 2e8, 1e5, mat)
+    b_r, g_r = reduced_moduli(3e8, 2e8, 1e5, mat)
     assert b_r * mat.E_tilde ** (2 / 3) * 1e5 ** (1 / 3) == pytest.approx(3e8)
-    ga = est.g_a(2e8, 6.0, 1e5, 0.9, 0.05, 0.63, mat)
+    ga = g_a(2e8, 6.0, 1e5, 0.9, 0.05, 0.63, mat)
     assert ga == pytest.approx(2e8 * 6 ** (1 / 3) / (mat.modulus_unit(1e5) * 0.9 * 0.95 * 0.63 ** (2 / 3)))
-    Bv, Gv = est.voigt_isotropic(6.0, 0.64, 1e5, 0.95, mat)
-    em = est.effective_medium(6.0, 0.64, 1e5, mat)
+    Bv, Gv = voigt_isotropic(6.0, 0.64, 1e5, 0.95, mat)
+    em = effective_medium(6.0, 0.64, 1e5, mat)
     assert (Bv, Gv) == pytest.approx((0.95 * em["B_e"], 0.95 * em["G_e"]))
-    assert est.reuss_isotropic(6.0, 0.64, 1e5, 1.2, mat) == pytest.approx(em["B_e"] / 1.2)
+    assert reuss_isotropic(6.0, 0.64, 1e5, 1.2, mat) == pytest.approx(em["B_e"] / 1.2)
 
 
 def test_statistics_and_estimates_on_random_state(rand_t):
-    st = est.state_statistics(rand_t)
+    st = state_statistics(rand_t)
     assert sum(st.x_k) == pytest.approx(1.0)
     assert st.z == pytest.approx(sum(k * x for k, x in enumerate(st.x_k)))
     assert st.z_star == pytest.approx(st.z / (1 - st.x0))
     assert st.Z_1_3 < 1.0 < st.Z_5_3  # Jensen
     assert st.Z_tilde_5_3 > st.Z_tilde_5_3_paper > st.Z_5_3  # T ≠ 0, factor 1 vs the printed 5/6
-    e = est.estimates(rand_t)
+    e = estimates(rand_t)
     # eq. (2) / App. D: <K_N> from z, Φ, P and Z(1/3), to O(h/a) and the polydispersity of distances
     assert e.mean_K_N == pytest.approx(e.mean_K_N_formula, rel=0.03)
     # exact-sum Voigt vs isotropic formula eq. (26): same to a few % on an isotropic sample

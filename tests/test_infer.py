@@ -8,9 +8,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from beadpack.errors import ParameterError
-from beadpack.infer import cross_validate, fit_calibration, infer_z, load_calibration, predict, save_calibration
-from beadpack.material import GLASS
+from beadpack.core.errors import ParameterError
+from beadpack.core.material import GLASS
+from beadpack.study.infer import cross_validate, fit_calibration, infer_z, load_calibration, predict, save_calibration
 
 UNIT = GLASS.E_tilde ** (2 / 3)
 B_SLOPE = 0.5 / (3 * math.pi) ** (2 / 3) * 0.9  # eq. (23) reduced (eq. 25), 10 % below B^e

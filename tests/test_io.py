@@ -15,12 +15,17 @@ import numpy as np
 import pytest
 
 import beadpack
-from beadpack import io as bio
-from beadpack.contact import ContactLaw
-from beadpack.errors import ParameterError, StateFileError
-from beadpack.material import Material
-from beadpack.neighbours import build_pairs
-from beadpack.state import Packing
+from beadpack.core.errors import ParameterError, StateFileError
+from beadpack.core.material import Material
+from beadpack.engine.contact_law import ContactLaw
+from beadpack.engine.neighbours import build_pairs
+from beadpack.engine.state import Packing
+from beadpack.io.atomic import atomic_write, atomic_write_json, atomic_write_text
+from beadpack.io.convert import export_packing, load_any
+from beadpack.io.gsd import export_gsd, net_contact_force
+from beadpack.io.hdf5 import FORMAT_VERSION, load_packing, read_metadata, save_packing
+from beadpack.io.lammps import export_lammps_data, import_lammps_data
+from beadpack.io.vtk import export_vtk
 
 A = 1.0e-3  # mean diameter (m)
 
@@ -79,8 +84,8 @@ def test_roundtrip_is_bitwise_exact(tmp_path):
     p.seed = 2**100 + 7  # SeedSequence entropy can exceed 64 bits
     p.nbr_L = None  # None must stay None
     path = tmp_path / "state.h5"
-    assert bio.save_packing(p, path, extra={"spec": {"n": p.n}, "P": np.float64(1e4)}) == path
-    q = bio.load_packing(path)
+    assert save_packing(p, path, extra={"spec": {"n": p.n}, "P": np.float64(1e4)}) == path
+    q = load_packing(path)
     assert_packings_identical(p, q)
     assert q.nbr_L is None
     assert q.law.mu == math.inf
@@ -93,8 +98,8 @@ def test_roundtrip_is_bitwise_exact(tmp_path):
 def test_roundtrip_defaults_and_empty_pairs(tmp_path):
     p = Packing(pos=[[0.1, 0.2, 0.3], [0.5, 0.5, 0.5]], radius=[0.01, 0.02], L=[1.0, 1.0, 1.0])
     p.vel = None
-    bio.save_packing(p, tmp_path / "s.h5")
-    q = bio.load_packing(tmp_path / "s.h5")
+    save_packing(p, tmp_path / "s.h5")
+    q = load_packing(tmp_path / "s.h5")
     assert_packings_identical(p, q)
     assert q.pair_i.dtype == np.int32 and q.pair_i.shape == (0,)
     assert q.tangential.shape == (0, 3)
@@ -102,10 +107,10 @@ def test_roundtrip_defaults_and_empty_pairs(tmp_path):
 
 def test_read_metadata(tmp_path):
     p = make_packing()
-    bio.save_packing(p, tmp_path / "s.h5", extra={"params": {"P": 1e4, "mu": math.inf}})
-    md = bio.read_metadata(tmp_path / "s.h5")
+    save_packing(p, tmp_path / "s.h5", extra={"params": {"P": 1e4, "mu": math.inf}})
+    md = read_metadata(tmp_path / "s.h5")
     assert md["format"] == "beadpack-state"
-    assert md["format_version"] == bio.FORMAT_VERSION == 1
+    assert md["format_version"] == FORMAT_VERSION == 1
     assert md["beadpack_version"] == beadpack.__version__
     assert md["n"] == p.n and md["n_pairs"] == p.pair_i.size
     assert md["extra"]["params"]["mu"] == math.inf
@@ -119,20 +124,20 @@ def test_read_metadata(tmp_path):
 def test_save_over_existing_file_is_atomic(tmp_path):
     path = tmp_path / "state.h5"
     p = make_packing(seed=1)
-    bio.save_packing(p, path)
+    save_packing(p, path)
     before = path.read_bytes()
     q = make_packing(seed=2)
     q.meta = {"bad": object()}  # fails while writing, after the arrays are written
     with pytest.raises(ParameterError, match="meta"):
-        bio.save_packing(q, path)
+        save_packing(q, path)
     assert path.read_bytes() == before
-    assert_packings_identical(p, bio.load_packing(path))
+    assert_packings_identical(p, load_packing(path))
     assert sorted(os.listdir(tmp_path)) == ["state.h5"]  # no temporary left behind
 
 
 def test_atomic_write_helpers(tmp_path):
     target = tmp_path / "a.json"
-    bio.atomic_write_json(target, {"x": np.arange(3), "y": np.float64(2.5), "z": math.inf})
+    atomic_write_json(target, {"x": np.arange(3), "y": np.float64(2.5), "z": math.inf})
     assert target.read_text().strip().startswith("{")
     import json
 
@@ -143,47 +148,47 @@ def test_atomic_write_helpers(tmp_path):
         raise KeyboardInterrupt  # even a BaseException leaves the target intact
 
     with pytest.raises(KeyboardInterrupt):
-        bio.atomic_write(target, half_then_fail)
+        atomic_write(target, half_then_fail)
     assert json.loads(target.read_text())["y"] == 2.5
     assert sorted(os.listdir(tmp_path)) == ["a.json"]
-    bio.atomic_write_text(tmp_path / "t.txt", "héllo\n")
+    atomic_write_text(tmp_path / "t.txt", "héllo\n")
     assert (tmp_path / "t.txt").read_text(encoding="utf-8") == "héllo\n"
     with pytest.raises(FileNotFoundError, match="does not exist"):
-        bio.atomic_write_text(tmp_path / "missing" / "t.txt", "x")
+        atomic_write_text(tmp_path / "missing" / "t.txt", "x")
 
 
 def test_missing_and_non_hdf5_files(tmp_path):
     with pytest.raises(StateFileError, match="does not exist"):
-        bio.load_packing(tmp_path / "nope.h5")
+        load_packing(tmp_path / "nope.h5")
     txt = tmp_path / "notes.h5"
     txt.write_text("this is not HDF5\n" * 100)
     with pytest.raises(StateFileError, match=r"notes\.h5 is not an HDF5 file"):
-        bio.load_packing(txt)
+        load_packing(txt)
     with pytest.raises(StateFileError, match="not an HDF5 file"):
-        bio.read_metadata(txt)
+        read_metadata(txt)
 
 
 def test_truncated_file(tmp_path):
     path = tmp_path / "s.h5"
-    bio.save_packing(make_packing(), path)
+    save_packing(make_packing(), path)
     data = path.read_bytes()
     for keep in (len(data) // 2, 100):
         bad = tmp_path / f"trunc{keep}.h5"
         bad.write_bytes(data[:keep])
         with pytest.raises(StateFileError, match=f"trunc{keep}.h5"):
-            bio.load_packing(bad)
+            load_packing(bad)
 
 
 def test_corrupted_bytes_are_caught_by_checksum(tmp_path):
     path = tmp_path / "s.h5"
-    bio.save_packing(make_packing(), path)
+    save_packing(make_packing(), path)
     with h5py.File(path, "r") as f:
         info = f["arrays/tangential"].id.get_chunk_info(0)
     raw = bytearray(path.read_bytes())
     raw[info.byte_offset + 17] ^= 0xFF
     path.write_bytes(bytes(raw))
     with pytest.raises(StateFileError, match="tangential"):
-        bio.load_packing(path)
+        load_packing(path)
 
 
 def test_foreign_hdf5_file(tmp_path):
@@ -191,56 +196,56 @@ def test_foreign_hdf5_file(tmp_path):
     with h5py.File(plain, "w") as f:
         f["pos"] = np.zeros((3, 3))
     with pytest.raises(StateFileError, match="not a beadpack state: it has no 'format' attribute"):
-        bio.load_packing(plain)
+        load_packing(plain)
     other = tmp_path / "other.h5"
     with h5py.File(other, "w") as f:
         f.attrs["format"] = "hoomd-trajectory"
     with pytest.raises(StateFileError, match="has format 'hoomd-trajectory'"):
-        bio.read_metadata(other)
+        read_metadata(other)
 
 
 @pytest.mark.parametrize("version, match", [(2, "newer than this beadpack supports"), (0, "outside the supported"),
                                             ("one", "invalid format_version")])  # fmt: skip
 def test_unsupported_version(tmp_path, version, match):
     path = tmp_path / "s.h5"
-    bio.save_packing(make_packing(), path)
+    save_packing(make_packing(), path)
     with h5py.File(path, "r+") as f:
         f.attrs["format_version"] = version
     with pytest.raises(StateFileError, match=match):
-        bio.load_packing(path)
+        load_packing(path)
 
 
 @pytest.mark.parametrize("victim", ["arrays/tangential", "arrays/pos", "scalars", "law"])
 def test_missing_datasets(tmp_path, victim):
     path = tmp_path / "s.h5"
-    bio.save_packing(make_packing(), path)
+    save_packing(make_packing(), path)
     with h5py.File(path, "r+") as f:
         del f[victim]
     with pytest.raises(StateFileError, match=r"s\.h5 is incomplete: .*" + victim.split("/")[0]):
-        bio.load_packing(path)
+        load_packing(path)
 
 
 def test_inconsistent_shapes_and_manifest(tmp_path):
     path = tmp_path / "s.h5"
-    bio.save_packing(make_packing(), path)
+    save_packing(make_packing(), path)
     with h5py.File(path, "r+") as f:
         t = f["arrays/h_prev"][()]
         del f["arrays/h_prev"]
         f["arrays/h_prev"] = t[:-1]
     with pytest.raises(StateFileError, match=r"h_prev has shape"):
-        bio.load_packing(path)
+        load_packing(path)
     with h5py.File(path, "r+") as f:
         del f.attrs["fields"]
     with pytest.raises(StateFileError, match="manifest"):
-        bio.load_packing(path)
+        load_packing(path)
 
 
 def test_unsavable_field_and_extra(tmp_path):
     p = make_packing()
     with pytest.raises(ParameterError, match="extra"):
-        bio.save_packing(p, tmp_path / "s.h5", extra={"f": object()})
+        save_packing(p, tmp_path / "s.h5", extra={"f": object()})
     with pytest.raises(ParameterError, match="packing must be"):
-        bio.save_packing({"pos": 1}, tmp_path / "s.h5")
+        save_packing({"pos": 1}, tmp_path / "s.h5")
     assert not (tmp_path / "s.h5").exists()
 
 
@@ -249,11 +254,11 @@ def test_unsavable_field_and_extra(tmp_path):
 
 def test_lammps_roundtrip_exact(tmp_path):
     p = make_packing()
-    path = bio.export_lammps_data(p, tmp_path / "p.data")
+    path = export_lammps_data(p, tmp_path / "p.data")
     text = path.read_text()
     assert "units si" in text.splitlines()[0]
     assert f"\n{p.n} atoms\n" in text and "\n1 atom types\n" in text and "\nAtoms # sphere\n" in text
-    q = bio.import_lammps_data(path, law=p.law)
+    q = import_lammps_data(path, law=p.law)
     # %.17g is a round-trip format: every number comes back bit for bit
     assert np.array_equal(q.pos, p.pos) and np.array_equal(q.radius, p.radius) and np.array_equal(q.L, p.L)
     assert np.array_equal(q.vel, p.vel) and np.array_equal(q.omega, p.omega)
@@ -291,7 +296,7 @@ def test_lammps_import_shuffled_shifted(tmp_path):
     lo = np.array([-0.5, 0.25, -1e-3]) * p.L
     f = tmp_path / "shuffled.data"
     _write_data(f, p, rng.permutation(p.n), lo)
-    q = bio.import_lammps_data(f)
+    q = import_lammps_data(f)
     scale = np.max(p.L)
     d = q.pos - p.pos
     d -= p.L * np.rint(d / p.L)
@@ -303,11 +308,11 @@ def test_lammps_import_shuffled_shifted(tmp_path):
     assert q.material.rho == 2500.0
     # no Velocities section: grains at rest
     _write_data(f, p, np.arange(p.n), np.zeros(3), velocities=False)
-    q = bio.import_lammps_data(f)
+    q = import_lammps_data(f)
     assert not q.vel.any() and not q.omega.any()
     # zero tilt factors are an orthogonal box
     _write_data(f, p, np.arange(p.n), np.zeros(3), extra_header="0 0 0 xy xz yz")
-    assert bio.import_lammps_data(f).n == p.n
+    assert import_lammps_data(f).n == p.n
 
 
 def test_lammps_bad_files(tmp_path):
@@ -315,37 +320,37 @@ def test_lammps_bad_files(tmp_path):
     f = tmp_path / "bad.data"
     _write_data(f, p, np.arange(p.n), np.zeros(3), extra_header="1e-4 0 0 xy xz yz")
     with pytest.raises(StateFileError, match="triclinic"):
-        bio.import_lammps_data(f)
+        import_lammps_data(f)
     _write_data(f, p, np.arange(p.n), np.zeros(3), style="atomic")
     with pytest.raises(StateFileError, match="atom style 'atomic'"):
-        bio.import_lammps_data(f)
+        import_lammps_data(f)
     text = f.read_text().replace("Atoms # atomic", "Atoms")
     f.write_text(text.replace(" 1 0.00", " 1 7 0.00", 1))
     with pytest.raises(StateFileError, match="columns"):
-        bio.import_lammps_data(f)
+        import_lammps_data(f)
     f.write_text(text.replace(f"{p.n} atoms", f"{p.n + 1} atoms"))
     with pytest.raises(StateFileError, match="declares"):
-        bio.import_lammps_data(f)
+        import_lammps_data(f)
     f.write_text(text.replace(" 2500 ", " 2600 ", 1))
     with pytest.raises(StateFileError, match="densities"):
-        bio.import_lammps_data(f)
+        import_lammps_data(f)
     with pytest.warns(UserWarning, match="differ from material.rho"):
-        q = bio.import_lammps_data(f, material=Material())
+        q = import_lammps_data(f, material=Material())
     assert q.material.rho == 2500.0
     f.write_text("just a comment\nhello world\n")
     with pytest.raises(StateFileError, match="unknown line"):
-        bio.import_lammps_data(f)
+        import_lammps_data(f)
     with pytest.raises(StateFileError, match="does not exist"):
-        bio.import_lammps_data(tmp_path / "none.data")
+        import_lammps_data(tmp_path / "none.data")
     with pytest.raises(ParameterError, match="units"):
-        bio.export_lammps_data(p, f, units="metal")
+        export_lammps_data(p, f, units="metal")
 
 
 @pytest.mark.skipif(shutil.which("lmp") is None, reason="LAMMPS (lmp) is not installed")
 def test_lammps_reads_and_rewrites_our_file(tmp_path):
     """LAMMPS itself reads the file (mass from the sphere density) and its write_data imports back exactly."""
     p = make_packing()
-    bio.export_lammps_data(p, tmp_path / "p.data")
+    export_lammps_data(p, tmp_path / "p.data")
     (tmp_path / "in.test").write_text(
         "units si\natom_style sphere\nboundary p p p\nread_data p.data\n"
         'variable m equal mass(all)\nprint "MASS ${m}"\nwrite_data out.data\n'
@@ -355,17 +360,17 @@ def test_lammps_reads_and_rewrites_our_file(tmp_path):
     assert run.returncode == 0, run.stdout + run.stderr
     mass = float(run.stdout.split("MASS ")[1].split()[0])
     assert mass == pytest.approx(p.mass.sum(), rel=1e-13)
-    q = bio.import_lammps_data(tmp_path / "out.data")  # 10 columns: with image flags
+    q = import_lammps_data(tmp_path / "out.data")  # 10 columns: with image flags
     assert np.array_equal(q.pos, p.pos) and np.array_equal(q.radius, p.radius)
     assert np.array_equal(q.vel, p.vel) and np.array_equal(q.omega, p.omega)
 
 
 def test_lammps_cgs_units(tmp_path):
     p = make_packing()
-    f = bio.export_lammps_data(p, tmp_path / "p.data", units="cgs")
+    f = export_lammps_data(p, tmp_path / "p.data", units="cgs")
     # in cgs the density is in g/cm^3
     assert " 2.5 " in f.read_text().split("Atoms # sphere")[1].splitlines()[2]
-    q = bio.import_lammps_data(f, units="cgs")
+    q = import_lammps_data(f, units="cgs")
     assert np.allclose(q.pos, p.pos, rtol=1e-15, atol=1e-18)
     assert np.allclose(q.vel, p.vel, rtol=1e-15, atol=0)
     assert q.material.rho == pytest.approx(2500.0, rel=1e-15)
@@ -373,12 +378,12 @@ def test_lammps_cgs_units(tmp_path):
 
 def test_load_any_and_export_dispatch(tmp_path):
     p = make_packing()
-    (h5,) = bio.export_packing(p, tmp_path / "s.h5", "hdf5")
-    (data,) = bio.export_packing(p, tmp_path / "s.data", "lammps-data")
-    assert_packings_identical(p, bio.load_any(h5))
-    assert np.array_equal(bio.load_any(data).pos, p.pos)
+    (h5,) = export_packing(p, tmp_path / "s.h5", "hdf5")
+    (data,) = export_packing(p, tmp_path / "s.data", "lammps-data")
+    assert_packings_identical(p, load_any(h5))
+    assert np.array_equal(load_any(data).pos, p.pos)
     with pytest.raises(ParameterError, match="format = 'xyz'"):
-        bio.export_packing(p, tmp_path / "s.xyz", "xyz")
+        export_packing(p, tmp_path / "s.xyz", "xyz")
 
 
 # --------------------------------------------------------------------------- GSD / VTK
@@ -386,7 +391,7 @@ def test_load_any_and_export_dispatch(tmp_path):
 
 def test_net_contact_force_balances():
     p = make_packing()
-    F = bio.net_contact_force(p)
+    F = net_contact_force(p)
     c = p.contacts()
     # Newton's third law: internal contact forces sum to zero
     assert np.abs(F.sum(axis=0)).max() < 1e-12 * np.abs(c.N).sum()
@@ -398,7 +403,7 @@ def test_gsd_export_reads_back(tmp_path):
     hoomd = pytest.importorskip("gsd.hoomd")
     p = make_packing()
     p2 = make_packing(seed=5)
-    path = bio.export_gsd([p, p2], tmp_path / "traj.gsd")
+    path = export_gsd([p, p2], tmp_path / "traj.gsd")
     c = p.contacts()
     with hoomd.open(str(path), "r") as traj:
         assert len(traj) == 2
@@ -416,7 +421,7 @@ def test_gsd_export_reads_back(tmp_path):
         assert np.abs(fr.log["particles/force"].sum(0)).max() < 1e-12 * c.N.sum()
         assert len(traj[1].bonds.group) == len(p2.contacts())
         assert np.allclose(traj[1].log["bonds/normal_force"], p2.contacts().N)
-    path = bio.export_gsd(p, tmp_path / "d.gsd", length_unit=p.diameter)
+    path = export_gsd(p, tmp_path / "d.gsd", length_unit=p.diameter)
     with hoomd.open(str(path), "r") as traj:
         assert np.allclose(traj[0].particles.diameter, 2 * p.radius / p.diameter, rtol=1e-6)
 
@@ -425,7 +430,7 @@ def test_gsd_missing_dependency_message(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "gsd", None)
     monkeypatch.setitem(sys.modules, "gsd.hoomd", None)
     with pytest.raises(ImportError, match=r"beadpack\[export\]"):
-        bio.export_gsd(make_packing(), tmp_path / "x.gsd")
+        export_gsd(make_packing(), tmp_path / "x.gsd")
     assert not (tmp_path / "x.gsd").exists()
 
 
@@ -445,7 +450,7 @@ def _vtk_sections(path: Path) -> list[tuple[str, list[float]]]:
 def test_vtk_ascii(tmp_path):
     p = make_packing()
     c = p.contacts()
-    g, k = bio.export_vtk(p, tmp_path / "snap", binary=False)
+    g, k = export_vtk(p, tmp_path / "snap", binary=False)
     assert g.name == "snap_grains.vtk" and k.name == "snap_contacts.vtk"
     head = g.read_text().splitlines()[:4]
     assert head[0] == "# vtk DataFile Version 3.0" and head[2] == "ASCII" and head[3] == "DATASET POLYDATA"
@@ -457,7 +462,7 @@ def test_vtk_ascii(tmp_path):
     assert np.array_equal(sec["SCALARS id int 1"], np.arange(p.n))
     assert np.array_equal(np.reshape(sec["VECTORS velocity double"], (-1, 3)), p.vel)
     F = np.reshape(sec["VECTORS force double"], (-1, 3))
-    assert np.allclose(F, bio.net_contact_force(p), rtol=1e-15, atol=0)
+    assert np.allclose(F, net_contact_force(p), rtol=1e-15, atol=0)
     m = len(c)
     sec = _vtk_sections(k)
     d = dict(sec)
@@ -473,7 +478,7 @@ def test_vtk_ascii(tmp_path):
 
 def test_vtk_binary(tmp_path):
     p = make_packing()
-    g, k = bio.export_vtk(p, tmp_path / "snap.vtk")
+    g, k = export_vtk(p, tmp_path / "snap.vtk")
     raw = g.read_bytes()
     assert raw.splitlines()[2] == b"BINARY"
     key = f"POINTS {p.n} double\n".encode()

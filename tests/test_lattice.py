@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from beadpack.errors import ParameterError
-from beadpack.lattice import add_tangential_self_stress, fcc, lattice_overlap, relaxed_random, simple_cubic
-from beadpack.material import GLASS, Material
+from beadpack.core.errors import ParameterError
+from beadpack.core.material import GLASS, Material
+from beadpack.protocols.lattice import add_tangential_self_stress, fcc, lattice_overlap, relaxed_random, simple_cubic
 
 
 def hertz_F(h, a, et):

@@ -9,9 +9,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from beadpack import labdata
-from beadpack.material import GLASS
-from beadpack.plots import FIGURES, fit_zero, level_means, make_figures
+from beadpack.core.material import GLASS
+from beadpack.study.figures import FIGURES, fit_zero, level_means, make_figures
+from beadpack.study.labdata import anchor_level, items, load_labdata, shape_curve
 
 #: per series: z* at 10 kPa, Φ, x0 (paper I/III orders of magnitude)
 STATES = {"A": (6.05, 0.637, 0.02), "A0": (6.02, 0.638, 0.01), "B": (5.8, 0.625, 0.03), "C": (4.6, 0.635, 0.13),
@@ -126,7 +126,7 @@ def test_figures_degrade_without_columns(tmp_path):
 
 
 def test_labdata_is_sourced_and_has_no_data_points():
-    data = labdata.load_labdata()
+    data = load_labdata()
     assert "Phys. Rev. E 76, 061304" in data["source"]
     for it in data["items"]:
         assert it["quote"] and it["ref"] in data["references"]
@@ -137,16 +137,16 @@ def test_labdata_is_sourced_and_has_no_data_points():
     assert kj["KJ_G"]["exponent"] == 0.55 and kj["KJ_G"]["P_range"] == [5e4, 4e5]
     assert kj["KJ_G_horizontal"]["factor"] == 1.07 and kj["JM_nu"]["range"] == [0.32, 0.34]
     assert kj["Domenico_waves"]["P_range"] == [2e6, None]
-    assert {it["id"] for it in labdata.items(figure="fig10")} == {"JM_waves", "Domenico_waves"}
+    assert {it["id"] for it in items(figure="fig10")} == {"JM_waves", "Domenico_waves"}
 
 
 def test_anchor_level_interpolates_without_extrapolating():
-    it = {it["id"]: it for it in labdata.load_labdata()["items"]}["KJ_G"]
+    it = {it["id"]: it for it in load_labdata()["items"]}["KJ_G"]
     P = np.geomspace(1e4, 1e6, 5)
     curves = {"C": (P, 3e8 * (P / 1e5) ** 0.5), "A": (P, 1e9 * P**0)}
-    p_mid, level, used = labdata.anchor_level(it, curves)
+    p_mid, level, used = anchor_level(it, curves)
     assert p_mid == pytest.approx(math.sqrt(5e4 * 4e5))
     assert level == pytest.approx(3e8 * (p_mid / 1e5) ** 0.5, rel=1e-12) and used == ["C"]
-    Ps, y = labdata.shape_curve(it, p_mid, level)
+    Ps, y = shape_curve(it, p_mid, level)
     assert np.allclose(np.diff(np.log(y)) / np.diff(np.log(Ps)), 0.55)
-    assert labdata.anchor_level(it, {"D": (np.array([1e6, 3e6]), np.array([1.0, 2.0]))}) is None
+    assert anchor_level(it, {"D": (np.array([1e6, 3e6]), np.array([1.0, 2.0]))}) is None

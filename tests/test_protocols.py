@@ -5,20 +5,16 @@ import math
 import numpy as np
 import pytest
 
-from beadpack.analysis import analyse
-from beadpack.errors import ParameterError, StateFileError
-from beadpack.io import save_packing
-from beadpack.neighbours import build_pairs
-from beadpack.protocols import (
-    CRecipe,
-    granular_gas,
-    half_decade_levels,
-    prepare,
-    release_sliding,
-    run_cycle,
-    unload_sliding,
-    vibrate,
-)
+from beadpack.core.errors import ParameterError, StateFileError
+from beadpack.engine.neighbours import build_pairs
+from beadpack.io.hdf5 import save_packing
+from beadpack.protocols.compression import half_decade_levels
+from beadpack.protocols.cycle import run_cycle
+from beadpack.protocols.gas import granular_gas
+from beadpack.protocols.series import prepare
+from beadpack.protocols.sliding import release_sliding, unload_sliding
+from beadpack.protocols.vibration import CRecipe, vibrate
+from beadpack.structure.microstructure import analyse
 
 P = 2e5  # high pressure: small test packings equilibrate quickly
 
@@ -73,7 +69,7 @@ def test_gas_compacts_before_local_damping(a_and_d):
     assert st[1]["equilibrium"]["criteria"]["force_tol"] == pytest.approx(1e-4)
     assert d.meta["prepare"]["gas_cundall"] == 0.0
     # D's gas stage: agitated, weakly damped, slow; the equilibrium state has the model's own damping
-    from beadpack.contact import ContactLaw
+    from beadpack.engine.contact_law import ContactLaw
 
     assert d.meta["prepare"]["gas_zeta"] == 0.05 and d.meta["prepare"]["gas_inertia"] == 1e-3
     assert d.law.zeta == ContactLaw().zeta != 0.05
@@ -98,10 +94,10 @@ def test_vibration_keeps_density_and_loses_contacts(a_and_d):
 
 def test_unload_sliding_leaves_no_contact_at_the_limit(a_and_d):
     """The last resort of release_sliding: contacts at (or just past) μN are unloaded, equilibrium kept."""
-    from beadpack.analysis import sliding_count
-    from beadpack.cell import CellControl
-    from beadpack.contact import hertz_force
-    from beadpack.equilibrium import equilibrium_report
+    from beadpack.engine.cell import CellControl
+    from beadpack.engine.equilibrium import equilibrium_report
+    from beadpack.engine.hertz import hertz_force
+    from beadpack.engine.network import sliding_count
 
     _, d = a_and_d
     p = d.copy()

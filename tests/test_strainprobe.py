@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from beadpack.elasticity import moduli
-from beadpack.protocols import compress_gas
-from beadpack.strainprobe import probe_stiffness
+from beadpack.elastic.moduli import moduli
+from beadpack.experiments.strainprobe import probe_stiffness
+from beadpack.protocols.gas import compress_gas
 
 
 @pytest.fixture(scope="module")

@@ -8,17 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from beadpack.errors import NotEquilibrated, ParameterError
-from beadpack.io import save_packing
-from beadpack.protocols import compress_gas, set_friction
-from beadpack.triaxial import (
-    default_inertia,
-    elastic_threshold,
-    fit_power_law,
-    isotropic_cycle,
-    triaxial_command,
-    triaxial_test,
-)
+from beadpack.core.errors import NotEquilibrated, ParameterError
+from beadpack.experiments.triaxial import default_inertia, isotropic_cycle, triaxial_test
+from beadpack.experiments.triaxial_curves import elastic_threshold, fit_power_law
+from beadpack.experiments.triaxial_output import triaxial_command
+from beadpack.io.hdf5 import save_packing
+from beadpack.protocols.compression import set_friction
+from beadpack.protocols.gas import compress_gas
 
 REQUIRED_KEYS = {
     "E_init_slope", "E_matrix", "nu_init_slope", "nu_matrix", "eps1_elas", "q_elas_over_P", "epsv_elas",
@@ -131,7 +127,7 @@ def test_isotropic_cycle_is_mostly_reversible(state):
     assert iso["recoverable_fraction"] > 0.8
     assert iso["inertia_number_max"] < 5e-4
     # the secant bulk modulus of P → 2P lies between B(P) and B(2P) ≈ 2^(1/3) B(P), Hertz-like
-    from beadpack.elasticity import moduli
+    from beadpack.elastic.moduli import moduli
 
     B = moduli(state).B
     assert 0.8 * B < iso["secant_bulk_modulus"] < 1.5 * B

@@ -6,15 +6,9 @@ matrix, after Agnolin & Roux, *Internal states of model isotropic granular
 packings III: elastic properties*, Phys. Rev. E 76, 061304 (2007).
 """
 
-from importlib.metadata import PackageNotFoundError, version
-
-try:
-    __version__ = version("beadpack")
-except PackageNotFoundError:  # pragma: no cover - running from a source tree
-    __version__ = "0.0.0+unknown"
-
-from .contact import ContactLaw
-from .material import GLASS, Material
-from .state import Contacts, Packing
+from beadpack.core.material import GLASS, Material
+from beadpack.core.version import __version__
+from beadpack.engine.contact_law import ContactLaw
+from beadpack.engine.state import Contacts, Packing
 
 __all__ = ["ContactLaw", "Contacts", "GLASS", "Material", "Packing", "__version__"]

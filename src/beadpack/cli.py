@@ -11,7 +11,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from .errors import BeadpackError
+from beadpack.core.errors import BeadpackError
 
 app = typer.Typer(
     help="beadpack: frictional bead packings, their microstructure and exact elastic moduli (Agnolin & Roux III).",
@@ -40,7 +40,7 @@ def _print_record(title: str, rec: dict, keys) -> None:
 
 
 def _print_json(obj: dict) -> None:
-    from .io import to_json
+    from beadpack.core.records import to_json
 
     sys.stdout.write(to_json(obj) + "\n")
 
@@ -55,9 +55,9 @@ def demo(
 ) -> None:
     """The main job of `make run`: a gas of N frictional beads compressed to P (Φ, z, stress printed),
     then the quick campaign (examples/quick.toml) with its figures and a report in results/."""
-    from .analysis import analyse
-    from .io import save_packing
-    from .protocols import compress_gas
+    from beadpack.io.hdf5 import save_packing
+    from beadpack.protocols.gas import compress_gas
+    from beadpack.structure.microstructure import analyse
 
     try:
         t0 = time.perf_counter()
@@ -93,9 +93,10 @@ def demo(
 
 def _demo_campaign(results: Path, demo_rows: list, demo_seconds: float) -> None:
     """Run examples/quick.toml, draw its figures and write results/report.md."""
-    from .campaign import run_campaign, summary_markdown
-    from .io import atomic_write_text
-    from .plots import make_figures
+    from beadpack.io.atomic import atomic_write_text
+    from beadpack.study.figures import make_figures
+    from beadpack.study.runner import run_campaign
+    from beadpack.study.tables import summary_markdown
 
     spec = Path(__file__).resolve().parents[2] / "examples" / "quick.toml"
     if not spec.exists():
@@ -153,10 +154,10 @@ def prepare(
     quiet: bool = typer.Option(False, "--quiet", "-q"),
 ) -> None:
     """Assemble a packing of a series by the paper's protocol and save its equilibrated state."""
-    from .analysis import analyse
-    from .io import save_packing
-    from .protocols import FAST_CUNDALL
-    from .protocols import prepare as run_prepare
+    from beadpack.io.hdf5 import save_packing
+    from beadpack.protocols.series import prepare as run_prepare
+    from beadpack.protocols.stages import FAST_CUNDALL
+    from beadpack.structure.microstructure import analyse
 
     try:
         _refuse_overwrite(output)
@@ -183,8 +184,8 @@ def compress(
     inertia: float = typer.Option(1e-4, help="inertia number bound of the quasistatic change"),
 ) -> None:
     """Quasistatic isotropic compression (or decompression) to a new pressure, then equilibrium."""
-    from .io import load_packing, save_packing
-    from .protocols import compress_to
+    from beadpack.io.hdf5 import load_packing, save_packing
+    from beadpack.protocols.compression import compress_to
 
     try:
         _refuse_overwrite(output)
@@ -208,8 +209,9 @@ def cycle(
     inertia: float = typer.Option(1e-4, help="inertia number bound (1e-5 for fragile states)"),
 ) -> None:
     """Pressure cycle in half-decade steps (paper II); resumable: rerun the same command after a kill."""
-    from .io import load_packing
-    from .protocols import half_decade_levels, run_cycle
+    from beadpack.io.hdf5 import load_packing
+    from beadpack.protocols.compression import half_decade_levels
+    from beadpack.protocols.cycle import run_cycle
 
     try:
         if levels:
@@ -231,8 +233,8 @@ def analyse_cmd(
     series: str = typer.Option(None, help="series label to store in the record"),
 ) -> None:
     """Microstructure of a state: Φ, z, z*, x0, x2, z**, H, Z(α), mobilization (§III)."""
-    from .analysis import analyse
-    from .io import load_packing
+    from beadpack.io.hdf5 import load_packing
+    from beadpack.structure.microstructure import analyse
 
     try:
         rec = analyse(load_packing(state), series=series)
@@ -258,8 +260,8 @@ def moduli(
     strict: bool = typer.Option(False, "--strict", help="refuse a state that is not equilibrated"),
 ) -> None:
     """Exact elastic moduli from the contact stiffness matrix, with every estimate (§II–V)."""
-    from .elasticity import moduli as compute
-    from .io import load_packing
+    from beadpack.elastic.moduli import moduli as compute
+    from beadpack.io.hdf5 import load_packing
 
     try:
         res = compute(
@@ -289,7 +291,7 @@ def triaxial_cmd(
     output: Path = typer.Option(None, "-o", "--output", help="folder for the table, record and plot"),
 ) -> None:
     """Triaxial compression at small strain (§VII): q/P and ε_v against ε₁, elastic thresholds, unloading."""
-    from .triaxial import triaxial_command
+    from beadpack.experiments.triaxial_output import triaxial_command
 
     try:
         ua = [float(x) for x in unload_at.split(",")] if unload_at else []
@@ -315,7 +317,8 @@ def export_cmd(
     output: Path = typer.Option(None, "-o", "--output", help="output path (default: next to the state)"),
 ) -> None:
     """Write a state as a LAMMPS data file, GSD (OVITO) or legacy VTK (ParaView)."""
-    from .io import EXPORT_FORMATS, export_packing, load_packing
+    from beadpack.io.convert import EXPORT_FORMATS, export_packing
+    from beadpack.io.hdf5 import load_packing
 
     if fmt not in EXPORT_FORMATS:
         _fail(BeadpackError(f"--format = {fmt!r} is not one of {', '.join(EXPORT_FORMATS)}"))
@@ -336,8 +339,9 @@ def import_cmd(
     mu: float = typer.Option(0.3, help="friction coefficient of the imported state"),
 ) -> None:
     """Convert a LAMMPS data file into a beadpack state."""
-    from .contact import ContactLaw
-    from .io import import_lammps_data, save_packing
+    from beadpack.engine.contact_law import ContactLaw
+    from beadpack.io.hdf5 import save_packing
+    from beadpack.io.lammps import import_lammps_data
 
     out = output or data.with_suffix(".h5")
     try:
@@ -354,7 +358,7 @@ def import_cmd(
 @app.command()
 def info(state: Path = typer.Argument(..., help="HDF5 state file")) -> None:
     """Header of a state file: version, provenance, n, Φ, step."""
-    from .io import read_metadata
+    from beadpack.io.hdf5 import read_metadata
 
     try:
         _print_json(read_metadata(state))
@@ -379,7 +383,7 @@ def campaign_cmd(
     progress: bool = typer.Option(True, "--progress/--no-progress", help="show progress bars"),
 ) -> None:
     """Run or resume a campaign (series × samples × pressure levels), checkpointed step by step."""
-    from .campaign import run_campaign
+    from beadpack.study.runner import run_campaign
 
     try:
         res = run_campaign(spec, scheduler=scheduler, workers=workers, new_output=new_output, progress=progress,
@@ -398,7 +402,7 @@ def figures_cmd(
     out: Path = typer.Option(None, "-o", "--out", help="folder for the figures (default: RESULTS/figures)"),
 ) -> None:
     """The paper's Figs. 1–11 (PNG and PDF) from a campaign's tidy table, with the lab references of §VI."""
-    from .plots import make_figures
+    from beadpack.study.figures import make_figures
 
     try:
         rep = make_figures(results, out)
@@ -424,7 +428,7 @@ def infer_cmd(
     calibration: Path = typer.Option(None, "--calibration", help="calibration JSON (default: the shipped one)"),
 ) -> None:
     """Estimate the backbone coordination number z* of a glass-bead packing from its wave speeds or moduli."""
-    from .infer import infer_z
+    from beadpack.study.infer import infer_z
 
     try:
         r = infer_z(pressure, VP=vp, VS=vs, B=bulk, G=shear, phi=phi, rel_error=rel_error,

@@ -41,9 +41,9 @@ def moduli_record(path: Path, frictionless: bool, solver: str) -> dict:
     import beadpack as bp
 
     if not hasattr(bp, "moduli"):  # the code before the redesign
-        from beadpack.elasticity import moduli
-        from beadpack.io import load_packing as load
-        from beadpack.io import to_json
+        from beadpack.core.records import to_json
+        from beadpack.elastic.moduli import moduli
+        from beadpack.io.hdf5 import load_packing as load
 
         res = moduli(load(path), frictionless=frictionless, solver=solver)
     else:
@@ -83,9 +83,9 @@ def md_trajectory():
     import beadpack as bp
 
     if not hasattr(bp, "Simulation"):  # the code before the redesign
-        from beadpack.cell import CellControl
-        from beadpack.dynamics import Simulation
-        from beadpack.io import load_packing as load
+        from beadpack.engine.cell import CellControl
+        from beadpack.engine.dynamics import Simulation
+        from beadpack.io.hdf5 import load_packing as load
     else:
         CellControl, Simulation, load = bp.CellControl, bp.Simulation, bp.load
     numba.set_num_threads(1)

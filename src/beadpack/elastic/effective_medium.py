@@ -1,0 +1,54 @@
+"""TODO docstring (estimates)."""
+
+from __future__ import annotations
+
+import math
+
+from beadpack.core.material import GLASS, Material
+from beadpack.core.validate import check_range
+
+# ---------------------------------------------------------------------------
+# pure functions
+# ---------------------------------------------------------------------------
+
+
+def effective_medium(z: float, phi: float, pressure: float, material: Material = GLASS) -> dict:
+    """Effective-medium moduli, eqs. (23)–(24): B^e = ½ (zΦẼ/(3π))^(2/3) P^(1/3), G^e = (6+9α_T)/10 B^e.
+
+    ``nu_e`` is eq. (24) as printed, 6(1−α_T)/(26+9α_T) ≈ 0.032; ``nu_e_consistent``
+    = (1−α_T)/(4+α_T) ≈ 0.037 is what eq. (22) gives from B^e and G^e (see module doc).
+    """
+    check_range("z", z, 0.0, math.inf)
+    check_range("phi", phi, 0.0, 1.0)
+    check_range("pressure", pressure, 0.0, math.inf)
+    aT = material.alpha_T
+    B_e = 0.5 * (z * phi * material.E_tilde / (3.0 * math.pi)) ** (2.0 / 3.0) * pressure ** (1.0 / 3.0)
+    G_e = (6.0 + 9.0 * aT) / 10.0 * B_e
+    nu_e = 6.0 * (1.0 - aT) / (26.0 + 9.0 * aT)
+    # eq. (24) as printed (0.0317 for ν = 0.3) is not eq. (22) applied to eq. (23), which gives
+    # (1 − α_T)/(4 + α_T) = 0.0366 (Walton's rough-sphere value); both are reported
+    nu_c = (1.0 - aT) / (4.0 + aT)
+    return {"B_e": B_e, "G_e": G_e, "nu_e": nu_e, "nu_e_consistent": nu_c}
+
+
+def effective_medium_frictionless(z: float, phi: float, pressure: float, material: Material = GLASS) -> dict:
+    """Eq. (23) with α_T = 0 (no tangential stiffness, A00): G^e = 0.6 B^e, ν^e = 0.25."""
+    d = effective_medium(z, phi, pressure, material)
+    return {"B_e": d["B_e"], "G_e": 0.6 * d["B_e"], "nu_e": 0.25, "nu_e_consistent": 0.25}
+
+
+def mean_normal_stiffness(
+    z: float, phi: float, pressure: float, Z_1_3: float, diameter: float, material: Material = GLASS
+) -> float:
+    """⟨K_N⟩ = (3^(1/3)/2) Ẽ^(2/3) Z(1/3) π^(1/3) a P^(1/3) / (zΦ)^(1/3) (App. D, from eqs. 2–3)."""
+    check_range("z", z, 0.0, math.inf, low_open=True)
+    return (
+        3.0 ** (1.0 / 3.0)
+        / 2.0
+        * material.E_tilde ** (2.0 / 3.0)
+        * Z_1_3
+        * math.pi ** (1.0 / 3.0)
+        * diameter
+        * pressure ** (1.0 / 3.0)
+        / (z * phi) ** (1.0 / 3.0)
+    )

@@ -1,0 +1,302 @@
+"""Estimates of the elastic moduli from the state of a packing (§IV B–C, §V, §VI, App. D–E).
+
+Two layers:
+
+* pure functions of scalar inputs, for tables and theory curves:
+  :func:`effective_medium` (eqs. 23–24), :func:`voigt_isotropic` (eq. 26),
+  :func:`reuss_isotropic` (eq. 27), :func:`lrj` (App. E, eq. E1), :func:`g_a`
+  (eq. 29), :func:`wave_speeds` (§VI), :func:`reduced_moduli` (eq. 25),
+  :func:`mean_normal_stiffness` (App. D);
+* functions of a :class:`~beadpack.state.Packing`: :func:`state_statistics`
+  (z, z*, x_k, Δz*², z**, Z(α), Z̃(5/3), Φ, P from the contacts) and
+  :func:`estimates`, which evaluates every estimate on the actual contacts:
+  the affine (Voigt) stiffness tensor and the optimal-uniform-spin one
+  (App. D, eqs. D6–D8, D11, generalised to the six strain components) by exact
+  contact sums, and the Reuss lower bound of B from the trial forces
+  Δf = (ΔP/P) f (eq. D14).
+
+Reuss bound and eq. (18).  With the symmetric contact stiffness (6) the
+complementary energy of the trial forces is ``½ (ΔP/P)² Σ (N²/K_N + T²/K_T)``,
+which gives ``B_reuss = Ω P² / Σ (N²/K_N + T²/K_T) = B^e / Z̃`` with
+``Z̃ = ⟨N^(5/3) (1 + r²/α_T)⟩/⟨N⟩^(5/3)``, r = |T|/N.  Eq. (18) as printed has
+``5 r²/(6 α_T)`` instead of ``r²/α_T``; that value (``Z_tilde_5_3_paper``,
+``B_reuss_paper``) is slightly larger and not guaranteed to be a bound of the
+matrix we solve, so ``B_reuss`` uses the exact sum.  The two coincide when T = 0.
+
+Eq. (24).  As printed, ν^e = 6(1−α_T)/(26+9α_T) ≈ 0.032 (ν = 0.3), the value the
+paper quotes; but eq. (22) applied to eq. (23) gives (1−α_T)/(4+α_T) ≈ 0.037.
+``nu_e`` is the printed form, ``nu_e_consistent`` the other.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from beadpack.core.errors import ParameterError
+from beadpack.core.material import GLASS, Material
+from beadpack.core.validate import check_range
+from beadpack.elastic.effective_medium import effective_medium, effective_medium_frictionless, mean_normal_stiffness
+from beadpack.elastic.lrj import lrj
+from beadpack.elastic.reuss import reuss_bulk
+from beadpack.elastic.voigt import affine_stiffness, spin_voigt_stiffness, voigt_average
+from beadpack.engine.network import rattlers
+from beadpack.engine.state import Contacts, Packing
+
+
+def g_a(G: float, z: float, pressure: float, Z_1_3: float, x0: float, phi: float, material: Material = GLASS) -> float:
+    """Reduced shear amplitude, eq. (29): g_a = G z^(1/3) / (Ẽ^(2/3) P^(1/3) Z(1/3) (1−x0) Φ^(2/3))."""
+    check_range("pressure", pressure, 0.0, math.inf, low_open=True)
+    return G * z ** (1.0 / 3.0) / (material.modulus_unit(pressure) * Z_1_3 * (1.0 - x0) * phi ** (2.0 / 3.0))
+
+
+def wave_speeds(B: float, G: float, phi: float, rho_s: float) -> tuple[float, float]:
+    """§VI: V_P = sqrt((B + 4G/3)/ρ), V_S = sqrt(G/ρ), ρ = Φ ρ_s (m/s)."""
+    rho = phi * rho_s
+    vp = math.sqrt(max(B + 4.0 * G / 3.0, 0.0) / rho)
+    vs = math.sqrt(max(G, 0.0) / rho)
+    return vp, vs
+
+
+def reduced_moduli(B: float, G: float, pressure: float, material: Material = GLASS) -> tuple[float, float]:
+    """Eq. (25): b_r = B/(Ẽ^(2/3) P^(1/3)), g_r = G/(Ẽ^(2/3) P^(1/3))."""
+    u = material.modulus_unit(pressure)
+    return B / u, G / u
+
+
+# ---------------------------------------------------------------------------
+# statistics of a state
+# ---------------------------------------------------------------------------
+
+
+@dataclass
+class StateStatistics:
+    """Contact statistics of a state (§III), on the backbone (rattlers removed).
+
+    ``z`` = 2 N_c/n (force-carrying contacts per grain, all grains),
+    ``z_star`` = z/(1−x0), ``x_k`` the fraction of grains with k contacts,
+    ``dz2_star`` the variance of the contact number of backbone grains (App. E),
+    ``z_2star`` eq. (20), ``Z_1_3``, ``Z_5_3`` eq. (17), ``Z_tilde_5_3`` exact
+    (see module doc), ``Z_tilde_5_3_paper`` eq. (18) as printed,
+    ``mobilisation`` ⟨|T|/(μN)⟩, ``pressure`` tr σ/3 (Pa), ``phi``, ``diameter``.
+    """
+
+    n: int
+    n_backbone: int
+    n_contacts: int
+    x0: float
+    x2: float
+    x_k: list
+    z: float
+    z_star: float
+    dz2_star: float
+    z_2star: float
+    Z_1_3: float
+    Z_5_3: float
+    Z_tilde_5_3: float
+    Z_tilde_5_3_paper: float
+    mean_N: float
+    mobilisation: float
+    pressure: float
+    phi: float
+    diameter: float
+    volume: float
+    alpha_T: float
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _backbone(packing: Packing, frictional: bool, contacts, rattler_mask):
+    c = packing.contacts() if contacts is None else contacts
+    ratt = rattlers(c, packing.n, frictional=frictional) if rattler_mask is None else rattler_mask
+    keep = ~ratt[c.i] & ~ratt[c.j]
+    return c.subset(keep), ratt
+
+
+def state_statistics(
+    packing: Packing,
+    frictional: bool = True,
+    contacts: Contacts | None = None,
+    rattler_mask: np.ndarray | None = None,
+) -> StateStatistics:
+    """Compute z, z*, x_k, Δz*², z**, Z(α), Z̃(5/3), Φ, P of a packing (§III, App. E)."""
+    c, ratt = _backbone(packing, frictional, contacts, rattler_mask)
+    n = packing.n
+    nb = int((~ratt).sum())
+    nc = len(c)
+    cnt = np.bincount(c.i, minlength=n) + np.bincount(c.j, minlength=n)
+    kk = cnt[~ratt]
+    x_k = (np.bincount(cnt, minlength=1) / n).tolist()
+    x0 = float(ratt.mean())
+    x2 = float(np.mean(cnt == 2)) if frictional else 0.0
+    z = 2.0 * nc / n
+    z_star = 2.0 * nc / nb if nb else 0.0
+    dz2 = float(np.mean((kk - z_star) ** 2)) if nb else 0.0
+    z2s = z_star + 2.0 * x2 / (3.0 * (1.0 - x0)) if x0 < 1 else math.nan
+    aT = packing.material.alpha_T
+    mu = packing.law.mu
+    if nc:
+        Nm = float(c.N.mean())
+        Z13 = float(np.mean(c.N ** (1.0 / 3.0)) / Nm ** (1.0 / 3.0))
+        Z53 = float(np.mean(c.N ** (5.0 / 3.0)) / Nm ** (5.0 / 3.0))
+        r2 = np.sum(c.T**2, axis=1) / c.N**2
+        Zt = float(np.mean(c.N ** (5.0 / 3.0) * (1.0 + r2 / aT)) / Nm ** (5.0 / 3.0))
+        Ztp = float(np.mean(c.N ** (5.0 / 3.0) * (1.0 + 5.0 * r2 / (6.0 * aT))) / Nm ** (5.0 / 3.0))
+        mob = float(np.mean(np.sqrt(r2) / mu)) if (mu > 0 and not math.isinf(mu)) else 0.0
+        sig = np.einsum("ka,kb->ab", c.force, c.branch) / packing.volume
+        P = float(np.trace(sig) / 3.0)
+    else:
+        Nm = Z13 = Z53 = Zt = Ztp = mob = P = math.nan
+    return StateStatistics(
+        n=n,
+        n_backbone=nb,
+        n_contacts=nc,
+        x0=x0,
+        x2=x2,
+        x_k=x_k,
+        z=z,
+        z_star=z_star,
+        dz2_star=dz2,
+        z_2star=z2s,
+        Z_1_3=Z13,
+        Z_5_3=Z53,
+        Z_tilde_5_3=Zt,
+        Z_tilde_5_3_paper=Ztp,
+        mean_N=Nm,
+        mobilisation=mob,
+        pressure=P,
+        phi=packing.phi,
+        diameter=packing.diameter,
+        volume=packing.volume,
+        alpha_T=aT,
+    )
+
+
+@dataclass
+class Estimates:
+    """Every estimate of §IV B–C and App. D–E for one state (SI units, Pa)."""
+
+    B_e: float
+    G_e: float
+    nu_e: float
+    nu_e_consistent: float
+    B_voigt: float
+    G_voigt: float
+    B_voigt_iso: float
+    G_voigt_iso: float
+    B_voigt_spin: float
+    G_voigt_spin: float
+    B_reuss: float
+    B_reuss_paper: float
+    B_lrj: float
+    G_lrj: float
+    B_lrj_printed: float
+    G_lrj_printed: float
+    C_voigt: np.ndarray
+    C_voigt_spin: np.ndarray
+    mean_K_N: float
+    mean_K_N_formula: float
+    z: float
+    z_star: float
+    dz2_star: float
+    x0: float
+    Z_1_3: float
+    Z_tilde_5_3: float
+    pressure: float
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["C_voigt"] = self.C_voigt.tolist()
+        d["C_voigt_spin"] = self.C_voigt_spin.tolist()
+        return d
+
+
+def estimates(
+    packing: Packing,
+    *,
+    frictionless: bool = False,
+    slip: bool = False,
+    slip_form: str = "mu",
+    stats: StateStatistics | None = None,
+    contacts: Contacts | None = None,
+    rattler_mask: np.ndarray | None = None,
+) -> Estimates:
+    """All estimates of the moduli of ``packing`` from its contacts and forces.
+
+    ``B_e``, ``G_e``, ``nu_e``: eqs. (23)–(24) (α_T = 0 when ``frictionless``);
+    ``B_voigt``, ``G_voigt``: Voigt projections of the affine stiffness from exact
+    contact sums (rigorous upper bounds of the strain-controlled moduli);
+    ``B_voigt_iso``, ``G_voigt_iso``: eq. (26); ``B_voigt_spin``, ``G_voigt_spin``:
+    optimal uniform spin (D7–D8); ``B_reuss``: Reuss lower bound (D14) from exact
+    sums; ``B_reuss_paper``: B^e/Z̃(5/3) with eq. (18) as printed; ``B_lrj``,
+    ``G_lrj``: App. E with the backbone z* and Δz*²; ``mean_K_N`` measured and
+    ``mean_K_N_formula`` (App. D).  The contact stiffnesses are those of the
+    stiffness matrix (eq. 6, or A3 with ``slip``).
+    """
+    from beadpack.elastic.stiffness import contact_stiffness_blocks
+
+    if packing.n < 1:
+        raise ParameterError("empty packing")
+    frictional = not frictionless
+    c, ratt = _backbone(packing, frictional, contacts, rattler_mask)
+    st = stats or state_statistics(packing, frictional, contacts, ratt)
+    _, KN, KT = contact_stiffness_blocks(c, packing.law.mu, frictionless=frictionless, slip=slip, slip_form=slip_form)
+    mat = packing.material
+    P = st.pressure
+    aT = 0.0 if frictionless else mat.alpha_T
+    if P > 0 and st.z > 0:
+        em = (
+            effective_medium_frictionless(st.z, st.phi, P, mat)
+            if frictionless
+            else effective_medium(st.z, st.phi, P, mat)
+        )
+        Bvi = em["B_e"] * st.Z_1_3
+        Gvi = em["G_e"] * st.Z_1_3
+        Zt = st.Z_5_3 if frictionless else st.Z_tilde_5_3
+        Ztp = st.Z_5_3 if frictionless else st.Z_tilde_5_3_paper
+        B_reuss_paper = em["B_e"] / Ztp
+        B_lrj, G_lrj = lrj(st.z_star, st.dz2_star, Bvi, aT)
+        B_lrj_printed, G_lrj_printed = lrj(st.z_star, st.dz2_star, Bvi, aT, form="printed")
+        knf = mean_normal_stiffness(st.z, st.phi, P, st.Z_1_3, st.diameter, mat)
+    else:
+        em = {"B_e": math.nan, "G_e": math.nan, "nu_e": math.nan, "nu_e_consistent": math.nan}
+        Bvi = Gvi = B_reuss_paper = B_lrj = G_lrj = B_lrj_printed = G_lrj_printed = knf = math.nan
+        Zt = math.nan
+    vol = packing.volume
+    Cv = affine_stiffness(c, vol, KN, KT)
+    Cs = spin_voigt_stiffness(c, vol, KN, KT) if frictional else Cv.copy()
+    Bv, Gv = voigt_average(Cv)
+    Bs, Gs = voigt_average(Cs)
+    Br = reuss_bulk(c, vol, P, KN, KT) if P > 0 else math.nan
+    return Estimates(
+        B_e=em["B_e"],
+        G_e=em["G_e"],
+        nu_e=em["nu_e"],
+        nu_e_consistent=em["nu_e_consistent"],
+        B_voigt=Bv,
+        G_voigt=Gv,
+        B_voigt_iso=Bvi,
+        G_voigt_iso=Gvi,
+        B_voigt_spin=Bs,
+        G_voigt_spin=Gs,
+        B_reuss=Br,
+        B_reuss_paper=B_reuss_paper,
+        B_lrj=B_lrj,
+        G_lrj=G_lrj,
+        B_lrj_printed=B_lrj_printed,
+        G_lrj_printed=G_lrj_printed,
+        C_voigt=Cv,
+        C_voigt_spin=Cs,
+        mean_K_N=float(KN.mean()) if KN.size else math.nan,
+        mean_K_N_formula=knf,
+        z=st.z,
+        z_star=st.z_star,
+        dz2_star=st.dz2_star,
+        x0=st.x0,
+        Z_1_3=st.Z_1_3,
+        Z_tilde_5_3=Zt,
+        pressure=P,
+    )

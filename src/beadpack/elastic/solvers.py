@@ -1,0 +1,251 @@
+"""TODO docstring (elasticity)."""
+
+from __future__ import annotations
+
+import time
+import warnings
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from beadpack.core.errors import ParameterError
+from beadpack.elastic.amg import HAVE_PYAMG, AMGPreconditioner, _Csr
+
+try:  # optional fast path
+    from sksparse.cholmod import CholmodError as _CholmodError
+    from sksparse.cholmod import analyze as _cholmod_analyze
+
+    HAVE_CHOLMOD = True
+except ImportError:  # pragma: no cover - depends on the environment
+    HAVE_CHOLMOD = False
+    _CholmodError = Exception
+    _cholmod_analyze = None
+
+
+# ---------------------------------------------------------------------------
+# linear solvers
+# ---------------------------------------------------------------------------
+
+
+class _Solver:
+    name = "?"
+    info: dict
+
+    def solve(self, B: np.ndarray) -> np.ndarray:  # pragma: no cover - interface
+        raise NotImplementedError
+
+
+class _CholmodSolver(_Solver):
+    name = "cholmod"
+
+    def __init__(self, K: sp.csr_matrix, groups: np.ndarray, beta: float = 0.0, shift_on_failure: float = 0.0):
+        t = time.perf_counter()
+        A = sp.csc_matrix(K)
+        # one symbolic analysis, kept for a shifted retry
+        self.f = _cholmod_analyze(A, mode="supernodal", ordering_method="metis")
+        self.failure: _FactorFailure | None = None
+        try:
+            # supernodal LLᵀ fails on a matrix that is not positive definite (simplicial LDLᵀ would not)
+            self.f.cholesky_inplace(A, beta=beta)
+        except _CholmodError as exc:  # not positive definite: remember where (original DOF order)
+            col = getattr(exc, "column", None)
+            if col is not None:
+                try:
+                    col = int(self.f.P()[col])
+                except Exception:  # pragma: no cover - defensive
+                    col = None
+            self.failure = _FactorFailure(str(exc), None if col is None else int(col))
+            if not shift_on_failure:
+                raise self.failure from exc
+            self.f.cholesky_inplace(A, beta=shift_on_failure)
+        self.info = {"factor_s": time.perf_counter() - t}
+
+    def solve(self, B):
+        return self.f(B)
+
+
+class _Refined(_Solver):
+    """A factor of K + βI used on the range of a singular K, with iterative refinement (β ≪ the soft modes)."""
+
+    def __init__(self, inner: _Solver, K: sp.csr_matrix, steps: int = 6):
+        self.inner, self.K, self.steps = inner, K, steps
+        self.name = inner.name + "+shift"
+        self.info = dict(inner.info)
+
+    def solve(self, B):
+        X = self.inner.solve(B)
+        last = np.inf
+        for _ in range(self.steps):
+            R = B - self.K @ X
+            rn = float(np.linalg.norm(R))
+            if rn <= 1e-15 * float(np.linalg.norm(B)) or rn > 0.1 * last:
+                break  # at round-off, or no longer contracting
+            last = rn
+            X = X + self.inner.solve(R)
+        return X
+
+
+class _FactorFailure(Exception):
+    def __init__(self, msg, column):
+        super().__init__(msg)
+        self.column = column
+
+
+class _BlockCG(_Solver):
+    """Conjugate gradient on several right-hand sides in lockstep, block-Jacobi preconditioned.
+
+    One sparse product with all right-hand sides per iteration.  ``rtol`` 1e-9 on
+    the relative residual is ample: C is evaluated in the variational form, whose
+    error is quadratic in the solve error (≈1e-14 relative on n = 4000).
+    """
+
+    name = "cg"
+
+    def __init__(self, K: sp.csr_matrix, groups: np.ndarray, rtol: float = 1e-9, maxiter: int | None = None,
+                 preconditioner=None, name: str = "cg"):  # fmt: skip
+        self.K = K.tocsr()
+        self.rtol = rtol
+        self.maxiter = maxiter or max(2000, 4 * K.shape[0])
+        self.name = name
+        self.info = {"iterations": []}
+        if preconditioner is None:
+            Mj = _block_jacobi(self.K, groups)
+            self.M = lambda R: Mj @ R
+            self.Kmul = lambda P: self.K @ P
+        else:
+            Kc = _Csr(self.K)  # threaded product, all right-hand sides in one pass
+            self.M, self.Kmul = preconditioner, lambda P: Kc @ P
+            self.info.update({k: v for k, v in preconditioner.info.items()})
+
+    def solve(self, B):
+        B = np.asarray(B, float)
+        vec = B.ndim == 1
+        if vec:
+            B = B[:, None]
+        M = self.M
+        X = np.zeros_like(B)
+        R = B.copy()
+        bn = np.linalg.norm(B, axis=0)
+        bn[bn == 0] = 1.0
+        Z = M(R)
+        P = Z.copy()
+        rz = np.einsum("ij,ij->j", R, Z)
+        it = 0
+        while it < self.maxiter:
+            it += 1
+            KP = self.Kmul(P)
+            pkp = np.einsum("ij,ij->j", P, KP)
+            alpha = np.where(pkp > 0, rz / np.where(pkp > 0, pkp, 1.0), 0.0)
+            X += alpha * P
+            R -= alpha * KP
+            rn = np.linalg.norm(R, axis=0) / bn
+            if rn.max() <= self.rtol:
+                break
+            Z = M(R)
+            rz_new = np.einsum("ij,ij->j", R, Z)
+            beta = np.where(rz > 0, rz_new / np.where(rz > 0, rz, 1.0), 0.0)
+            P = Z + beta * P
+            rz = rz_new
+        if rn.max() > self.rtol:
+            warnings.warn(
+                f"CG did not converge in {self.maxiter} iterations (relative residual {rn.max():.2e})",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+        self.info["iterations"].append(it)
+        return X[:, 0] if vec else X
+
+
+def _block_jacobi(K: sp.csr_matrix, groups: np.ndarray) -> sp.csr_matrix:
+    """Inverse of the per-grain diagonal blocks of K (≤ 6×6), as a sparse matrix."""
+    n = K.shape[0]
+    coo = K.tocoo()
+    same = groups[coo.row] == groups[coo.col]
+    r, cidx, v = coo.row[same], coo.col[same], coo.data[same]
+    # position of each DOF inside its group
+    order = np.argsort(groups, kind="stable")
+    g_sorted = groups[order]
+    starts = np.searchsorted(g_sorted, g_sorted, side="left")
+    local = np.empty(n, np.int64)
+    local[order] = np.arange(n) - starts
+    ng = int(groups.max()) + 1 if n else 0
+    size = np.bincount(groups, minlength=ng)
+    bs = int(size.max()) if n else 1
+    D = np.zeros((ng, bs, bs))
+    np.add.at(D, (groups[r], local[r], local[cidx]), v)
+    pad = np.arange(bs)[None, :] >= size[:, None]
+    D[pad[:, :, None] & np.eye(bs, dtype=bool)[None]] = 1.0
+    diag = np.einsum("gii->gi", D)
+    bad = np.abs(diag) == 0
+    D[bad[:, :, None] & np.eye(bs, dtype=bool)[None]] = 1.0
+    Dinv = np.linalg.inv(D)
+    # back to global DOF indices
+    dof_of = -np.ones((ng, bs), np.int64)
+    dof_of[groups, local] = np.arange(n)
+    valid = dof_of >= 0
+    rr = np.broadcast_to(dof_of[:, :, None], Dinv.shape)
+    cc = np.broadcast_to(dof_of[:, None, :], Dinv.shape)
+    mask = valid[:, :, None] & valid[:, None, :]
+    return sp.csr_matrix((Dinv[mask], (rr[mask], cc[mask])), shape=(n, n))
+
+
+class _GMRESSolver(_Solver):
+    """Non-symmetric grain block (geometric stiffness): GMRES preconditioned by the constitutive block K⁽¹⁾."""
+
+    def __init__(self, K: sp.csr_matrix, groups: np.ndarray, base: str, pre: sp.csr_matrix, rtol: float = 1e-12,
+                 near_null=None):  # fmt: skip
+        self.K = K.tocsr()
+        self.inner = _make_solver(pre, groups, base, near_null=near_null)
+        self.name = f"gmres+{self.inner.name}"
+        self.rtol = rtol
+        self.info = {"inner": self.inner.info}
+
+    def solve(self, B):
+        B = np.asarray(B, float)
+        vec = B.ndim == 1
+        B2 = B[:, None] if vec else B
+        n = self.K.shape[0]
+        Mop = spla.LinearOperator((n, n), matvec=lambda x: self.inner.solve(x))
+        X = np.zeros_like(B2)
+        for k in range(B2.shape[1]):
+            x, info = spla.gmres(self.K, B2[:, k], M=Mop, rtol=self.rtol, atol=0.0, restart=50, maxiter=50)
+            if info != 0:
+                warnings.warn(f"GMRES did not converge (info={info})", RuntimeWarning, stacklevel=3)
+            X[:, k] = x
+        return X[:, 0] if vec else X
+
+
+SOLVERS = ("auto", "cholmod", "cg", "amg")
+
+
+#: reduced DOFs above which "auto" prefers AMG-preconditioned CG to the Cholesky factor
+#: (the factor's cost grows as ndof², the AMG solve's as ndof: measured 1.0 s against
+#: 1.4 s at n = 4000, 41 s against ≈ 10 s at n = 32 000)
+AMG_MIN_DOF = 60_000
+#: relative residual of the AMG-preconditioned CG: C is variational (error quadratic in the
+#: solve error).  Measured on the n = 32 000 C state against CHOLMOD: C to 9e-12 of its largest
+#: entry, Δ² to 2.5e-7 (1e-7: 4e-13 and 1e-8, for 30 % more iterations)
+AMG_RTOL = 1e-6
+
+
+def _make_solver(K: sp.csr_matrix, groups: np.ndarray, solver: str, near_null=None, shift: float = 0.0) -> _Solver:
+    """``near_null``: a function giving the rigid-body modes, called only when AMG is chosen."""
+    if solver == "auto":
+        big = K.shape[0] >= AMG_MIN_DOF and HAVE_PYAMG and near_null is not None
+        solver = "amg" if big else ("cholmod" if HAVE_CHOLMOD else ("amg" if HAVE_PYAMG and near_null is not None
+                                                                    else "cg"))  # fmt: skip
+    if solver == "cholmod":
+        if not HAVE_CHOLMOD:
+            raise ParameterError("solver = 'cholmod' needs scikit-sparse (pip install 'scikit-sparse<0.5')")
+        return _CholmodSolver(K, groups, shift_on_failure=shift)
+    if solver == "cg":
+        return _BlockCG(K, groups)
+    if solver == "amg":
+        if not HAVE_PYAMG:
+            raise ParameterError("solver = 'amg' needs pyamg (pip install 'beadpack[fast]')")
+        if near_null is None:
+            raise ParameterError("solver = 'amg' needs the rigid-body modes of the grains (near_null)")
+        pre = AMGPreconditioner(K, near_null(), groups)
+        return _BlockCG(K, groups, rtol=AMG_RTOL, maxiter=3000, preconditioner=pre, name="amg-cg")
+    raise ParameterError(f"solver = {solver!r} is not one of ['auto', 'cholmod', 'cg', 'amg']")

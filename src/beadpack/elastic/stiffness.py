@@ -1,0 +1,159 @@
+"""TODO docstring (elasticity)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.sparse as sp
+
+from beadpack.core.errors import ParameterError
+from beadpack.engine.state import Contacts
+
+VOIGT_LABELS = ("11", "22", "33", "23", "13", "12")
+_VOIGT_PAIRS = ((0, 0), (1, 1), (2, 2), (1, 2), (0, 2), (0, 1))
+
+
+# ---------------------------------------------------------------------------
+# geometry of the contacts
+# ---------------------------------------------------------------------------
+
+
+def strain_map(branch: np.ndarray) -> np.ndarray:
+    """A_c (m, 3, 6): the affine part ε·r_c of eq. (8) for a Voigt strain vector (engineering shears)."""
+    m = branch.shape[0]
+    A = np.zeros((m, 3, 6))
+    r1, r2, r3 = branch[:, 0], branch[:, 1], branch[:, 2]
+    A[:, 0, 0] = r1
+    A[:, 1, 1] = r2
+    A[:, 2, 2] = r3
+    A[:, 1, 3] = 0.5 * r3
+    A[:, 2, 3] = 0.5 * r2
+    A[:, 0, 4] = 0.5 * r3
+    A[:, 2, 4] = 0.5 * r1
+    A[:, 0, 5] = 0.5 * r2
+    A[:, 1, 5] = 0.5 * r1
+    return A
+
+
+def _cross_matrix(v: np.ndarray) -> np.ndarray:
+    """[v]× (m, 3, 3) with [v]× w = v × w."""
+    m = v.shape[0]
+    X = np.zeros((m, 3, 3))
+    X[:, 0, 1] = -v[:, 2]
+    X[:, 0, 2] = v[:, 1]
+    X[:, 1, 0] = v[:, 2]
+    X[:, 1, 2] = -v[:, 0]
+    X[:, 2, 0] = -v[:, 1]
+    X[:, 2, 1] = v[:, 0]
+    return X
+
+
+def _lever_arms(c: Contacts) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    d = np.linalg.norm(c.branch, axis=1)
+    s = c.r_i + c.r_j
+    return d, c.r_i * d / s, c.r_j * d / s
+
+
+def _tangent_frame(normal: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit t1 along T (any tangent direction where T = 0) and t2 = n × t1."""
+    tn = np.linalg.norm(T, axis=1)
+    helper = np.where(np.abs(normal[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    alt = np.cross(normal, helper)
+    alt /= np.linalg.norm(alt, axis=1)[:, None]
+    t1 = np.where((tn > 0)[:, None], T / np.where(tn > 0, tn, 1.0)[:, None], alt)
+    t2 = np.cross(normal, t1)
+    return t1, t2
+
+
+def rigidity_matrix(
+    c: Contacts, grain_index: np.ndarray, n_grains: int, rotations: bool = True
+) -> tuple[sp.csr_matrix, np.ndarray]:
+    """Rigidity matrix of eqs. (7)–(9), split as ``(G_u, G_ε)``.
+
+    ``grain_index[g]`` is the local index (0..n_grains-1) of grain g; every
+    contact must join two indexed grains.  Columns of ``G_u``: ``6p..6p+2`` the
+    displacement ũ of local grain p, ``6p+3..6p+5`` its rotation ``R Δθ``
+    (``3p..3p+2`` and no rotations when ``rotations=False``).  ``G_ε`` is the
+    dense (3m, 6) strain block.  Rows ``3c..3c+2``: global components of δu_c.
+    Built from concatenated COO arrays, no loop over contacts.
+    """
+    m = len(c)
+    pi = grain_index[c.i]
+    pj = grain_index[c.j]
+    if m and (pi.min() < 0 or pj.min() < 0):
+        raise ParameterError("rigidity_matrix: a contact touches a grain without index (rattler?)")
+    nd = 6 if rotations else 3
+    rows3 = 3 * np.arange(m)[:, None] + np.arange(3)[None, :]  # (m, 3)
+    rows, cols, vals = (
+        [rows3.ravel(), rows3.ravel()],
+        [
+            (nd * pi[:, None] + np.arange(3)).ravel(),
+            (nd * pj[:, None] + np.arange(3)).ravel(),
+        ],
+        [np.ones(3 * m), -np.ones(3 * m)],
+    )
+    if rotations:
+        d, li, lj = _lever_arms(c)
+        X = _cross_matrix(c.normal)  # δu ∋ -(l/R) [n]× w
+        for p, lev, rad in ((pi, li, c.r_i), (pj, lj, c.r_j)):
+            blk = -(lev / rad)[:, None, None] * X
+            rr = np.broadcast_to(rows3[:, :, None], blk.shape)
+            cc = np.broadcast_to((nd * p[:, None] + 3 + np.arange(3))[:, None, :], blk.shape)
+            nz = blk != 0.0
+            rows.append(rr[nz])
+            cols.append(cc[nz])
+            vals.append(blk[nz])
+    G_u = sp.csr_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(3 * m, nd * n_grains)
+    )
+    G_e = strain_map(c.branch).reshape(3 * m, 6)
+    return G_u, G_e
+
+
+# ---------------------------------------------------------------------------
+# contact stiffness (eq. 6 and App. A)
+# ---------------------------------------------------------------------------
+
+
+def contact_stiffness_blocks(
+    c: Contacts,
+    mu: float,
+    *,
+    frictionless: bool = False,
+    slip: bool = False,
+    slip_form: str = "mu",
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Symmetric contact blocks 𝒦_c (m, 3, 3) in the global frame, and the K_N, K_T used.
+
+    ``K_N nn + K_T (1 - nn)`` (eq. 6).  ``frictionless``: K_T = 0 (A00).
+    ``slip``: the slip-reduced tangential stiffness of eq. (A3) in both tangential
+    directions, as the paper's own check does.  The printed form reads
+    ``K_T (1 - |T|/N)^(1/3)``; dimensionally and physically (Mindlin–Deresiewicz:
+    the stiffness vanishes when |T| reaches μN) the ratio should be ``|T|/(μN)``,
+    so ``slip_form="mu"`` (default) uses ``(1 - |T|/(μN))^(1/3)`` and
+    ``slip_form="printed"`` the printed one.
+    """
+    KN = np.asarray(c.K_N, float)
+    KT = np.zeros_like(KN) if frictionless else np.asarray(c.K_T, float).copy()
+    if slip and not frictionless:
+        tn = np.linalg.norm(c.T, axis=1)
+        if slip_form == "mu":
+            ratio = np.zeros_like(tn) if (math.isinf(mu) or mu == 0.0) else tn / (mu * c.N)
+        elif slip_form == "printed":
+            ratio = tn / c.N
+        else:
+            raise ParameterError(f"slip_form = {slip_form!r} is not one of ['mu', 'printed']")
+        KT = KT * np.clip(1.0 - ratio, 0.0, 1.0) ** (1.0 / 3.0)
+    nn = c.normal[:, :, None] * c.normal[:, None, :]
+    k = KN[:, None, None] * nn + KT[:, None, None] * (np.eye(3)[None] - nn)
+    return k, KN, KT
+
+
+def _block_diag(blocks: np.ndarray) -> sp.csr_matrix:
+    m = blocks.shape[0]
+    r = 3 * np.arange(m)[:, None, None] + np.arange(3)[None, :, None]
+    cc = 3 * np.arange(m)[:, None, None] + np.arange(3)[None, None, :]
+    r = np.broadcast_to(r, blocks.shape).ravel()
+    cc = np.broadcast_to(cc, blocks.shape).ravel()
+    return sp.csr_matrix((blocks.ravel(), (r, cc)), shape=(3 * m, 3 * m))

@@ -1,0 +1,208 @@
+"""The :class:`Packing` state that flows through every beadpack step.
+
+A packing is everything needed to continue a run bit for bit: grain positions,
+radii, velocities and spins, the cell and its rate, the Verlet pair list with the
+tangential contact history, the last forces, the material, the contact law, the
+seed and the step counter.  Every array is SI.
+
+Contacts are the pairs of the Verlet list that overlap (``overlap > 0``) and carry
+a non-zero normal force.  ``contacts()`` returns them as a :class:`Contacts`
+record, the input of analysis and elasticity.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from beadpack.core.material import GLASS, Material
+from beadpack.engine.contact_law import ContactLaw
+from beadpack.engine.hertz import hertz_force, hertz_stiffness
+
+
+@dataclass
+class Contacts:
+    """Force-carrying contacts of a packing, one row per contact.
+
+    ``i, j`` grain indices (i < j); ``branch`` the vector r_ij from the centre of
+    i to the nearest image of j (m); ``normal`` its unit vector; ``overlap`` h (m);
+    ``N`` the elastic normal force (N); ``T`` the tangential force vector (N),
+    the force i exerts on j being ``N * normal + T``; ``K_N`` and ``K_T`` the
+    contact stiffnesses (eqs. 3–4); ``r_i, r_j`` the radii.
+    """
+
+    i: np.ndarray
+    j: np.ndarray
+    branch: np.ndarray
+    normal: np.ndarray
+    overlap: np.ndarray
+    N: np.ndarray
+    T: np.ndarray
+    K_N: np.ndarray
+    K_T: np.ndarray
+    r_i: np.ndarray
+    r_j: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.i.shape[0])
+
+    def subset(self, mask: np.ndarray) -> Contacts:
+        return Contacts(**{k: getattr(self, k)[mask] for k in self.__dataclass_fields__})
+
+    @property
+    def force(self) -> np.ndarray:
+        """Force exerted by i on j, N n + T."""
+        return self.N[:, None] * self.normal + self.T
+
+
+@dataclass
+class Packing:
+    """State of a periodic packing of spheres in a rectangular cell."""
+
+    pos: np.ndarray  # (n, 3) positions, wrapped into [0, L)
+    radius: np.ndarray  # (n,)
+    L: np.ndarray  # (3,) cell lengths
+    vel: np.ndarray | None = None  # (n, 3) velocities relative to the affine flow
+    omega: np.ndarray | None = None  # (n, 3) angular velocities
+    L_dot: np.ndarray | None = None  # (3,) dL/dt
+    material: Material = GLASS
+    law: ContactLaw = field(default_factory=ContactLaw)
+    seed: int = 0
+    # Verlet list and contact history, aligned with each other
+    pair_i: np.ndarray | None = None
+    pair_j: np.ndarray | None = None
+    tangential: np.ndarray | None = None  # (m, 3) stored tangential force
+    h_prev: np.ndarray | None = None  # (m,) overlap at the last update
+    nbr_pos: np.ndarray | None = None  # positions at the last list build
+    nbr_L: np.ndarray | None = None
+    skin: float = 0.0
+    # last computed forces (needed for an exact velocity-Verlet restart)
+    force: np.ndarray | None = None
+    torque: np.ndarray | None = None
+    step: int = 0
+    time: float = 0.0
+    dt: float = 0.0
+    # adaptive cell parameters of the integrator, [M_1..3, omega_1..3, rate cap]
+    cell_gain: np.ndarray | None = None
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.pos = np.ascontiguousarray(self.pos, dtype=np.float64)
+        self.radius = np.ascontiguousarray(self.radius, dtype=np.float64)
+        self.L = np.ascontiguousarray(self.L, dtype=np.float64)
+        n = self.n
+        if self.pos.shape != (n, 3):
+            raise ValueError(f"pos has shape {self.pos.shape}, expected ({n}, 3)")
+        if self.vel is None:
+            self.vel = np.zeros((n, 3))
+        if self.omega is None:
+            self.omega = np.zeros((n, 3))
+        if self.L_dot is None:
+            self.L_dot = np.zeros(3)
+        if self.force is None:
+            self.force = np.zeros((n, 3))
+        if self.torque is None:
+            self.torque = np.zeros((n, 3))
+        if self.pair_i is None:
+            self.pair_i = np.zeros(0, np.int32)
+            self.pair_j = np.zeros(0, np.int32)
+            self.tangential = np.zeros((0, 3))
+            self.h_prev = np.zeros(0)
+
+    # ------------------------------------------------------------------ basics
+    @property
+    def n(self) -> int:
+        return int(self.radius.shape[0])
+
+    @property
+    def volume(self) -> float:
+        return float(np.prod(self.L))
+
+    @property
+    def mass(self) -> np.ndarray:
+        return self.material.rho * (4.0 / 3.0) * np.pi * self.radius**3
+
+    @property
+    def inertia(self) -> np.ndarray:
+        """Moment of inertia of solid spheres, (2/5) m R²."""
+        return 0.4 * self.mass * self.radius**2
+
+    @property
+    def diameter(self) -> float:
+        """Mean diameter a."""
+        return float(2.0 * self.radius.mean())
+
+    @property
+    def phi(self) -> float:
+        """Solid fraction Φ."""
+        return float((4.0 / 3.0) * np.pi * np.sum(self.radius**3) / self.volume)
+
+    def copy(self) -> Packing:
+        return copy.deepcopy(self)
+
+    # --------------------------------------------------------------- contacts
+    def branch_vectors(self, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+        d = self.pos[j] - self.pos[i]
+        d -= self.L * np.rint(d / self.L)
+        return d
+
+    def contacts(self, include_zero_force: bool = False) -> Contacts:
+        """Current contacts (pairs of the list that overlap).
+
+        Forces are the *elastic* ones (no viscous part): they are the forces of
+        the equilibrium state that the moduli and the estimates use.
+        """
+        i = self.pair_i.astype(np.int64)
+        j = self.pair_j.astype(np.int64)
+        if i.size:
+            b = self.branch_vectors(i, j)
+            d = np.linalg.norm(b, axis=1)
+            h = self.radius[i] + self.radius[j] - d
+        else:
+            b = np.zeros((0, 3))
+            d = np.zeros(0)
+            h = np.zeros(0)
+        # in (i, j) order, whatever the order of the pair list (traversal order in the time loop)
+        keep = np.flatnonzero(h > 0.0)
+        keep = keep[np.argsort(i[keep] * self.n + j[keep], kind="stable")]
+        i, j, b, d, h = i[keep], j[keep], b[keep], d[keep], h[keep]
+        ri, rj = self.radius[i], self.radius[j]
+        rstar = ri * rj / (ri + rj)
+        et = self.material.E_tilde
+        N = hertz_force(h, rstar, et)
+        K_N = hertz_stiffness(h, rstar, et)
+        T = self.tangential[keep] if self.tangential.shape[0] else np.zeros((0, 3))
+        nrm = b / d[:, None] if d.size else np.zeros((0, 3))
+        c = Contacts(
+            i=i,
+            j=j,
+            branch=b,
+            normal=nrm,
+            overlap=h,
+            N=N,
+            T=np.array(T, dtype=np.float64).reshape(-1, 3),
+            K_N=K_N,
+            K_T=self.material.alpha_T * K_N,
+            r_i=ri,
+            r_j=rj,
+        )
+        if not include_zero_force:
+            c = c.subset(c.N > 0.0)
+        return c
+
+    # ----------------------------------------------------------------- stress
+    def stress(self, kinetic: bool = True) -> np.ndarray:
+        """Cauchy stress tensor (3×3, compression positive), eq. (1).
+
+        σ = (1/Ω) Σ_c F_c ⊗ r_c, plus the kinetic term (1/Ω) Σ_i m v_i ⊗ v_i.
+        """
+        c = self.contacts()
+        s = np.einsum("ka,kb->ab", c.force, c.branch)
+        if kinetic:
+            s += np.einsum("i,ia,ib->ab", self.mass, self.vel, self.vel)
+        return s / self.volume
+
+    def pressure(self) -> float:
+        return float(np.trace(self.stress()) / 3.0)

@@ -1,0 +1,53 @@
+"""TODO docstring (analysis)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from beadpack.core.validate import check_range
+
+# ---------------------------------------------------------------------------
+# force distribution (eqs. 17–18)
+# ---------------------------------------------------------------------------
+
+
+def reduced_moment(N: np.ndarray, alpha: float) -> float:
+    """Z(α) = <N^α> / <N>^α, eq. (17); nan without forces."""
+    N = np.asarray(N, dtype=float)
+    if N.size == 0:
+        return math.nan
+    mean = N.mean()
+    if mean <= 0.0:
+        return math.nan
+    return float(np.mean(N**alpha) / mean**alpha)
+
+
+def reduced_moment_tilde(N: np.ndarray, T_norm: np.ndarray, alpha_T: float) -> float:
+    """Z̃(5/3) = <N^{5/3} (1 + 5 r_TN² / (6 α_T))> / <N>^{5/3}, r_TN = |T|/N, eq. (18)."""
+    N = np.asarray(N, dtype=float)
+    if N.size == 0 or N.mean() <= 0.0:
+        return math.nan
+    check_range("alpha_T", alpha_T, 0.0, math.inf, low_open=True)
+    r = np.divide(np.asarray(T_norm, dtype=float), N, out=np.zeros_like(N), where=N > 0.0)
+    return float(np.mean(N ** (5.0 / 3.0) * (1.0 + 5.0 * r**2 / (6.0 * alpha_T))) / N.mean() ** (5.0 / 3.0))
+
+
+def force_pdf(N: np.ndarray, bins: int = 60, x_max: float = 6.0) -> tuple[np.ndarray, np.ndarray, float]:
+    """Histogram of N/<N> on [0, x_max]: bin centres, pdf, fraction above x_max.
+
+    The pdf is normalised by the total number of forces, so it integrates to
+    ``1 - overflow``.  Empty input gives zero pdf and nan overflow.
+    """
+    check_range("bins", bins, 1, math.inf)
+    check_range("x_max", x_max, 0.0, math.inf, low_open=True)
+    edges = np.linspace(0.0, x_max, int(bins) + 1)
+    centres = 0.5 * (edges[1:] + edges[:-1])
+    N = np.asarray(N, dtype=float)
+    if N.size == 0 or N.mean() <= 0.0:
+        return centres, np.zeros(int(bins)), math.nan
+    x = N / N.mean()
+    counts, _ = np.histogram(x, bins=edges)
+    pdf = counts / (x.size * np.diff(edges))
+    return centres, pdf, float(np.mean(x > x_max))

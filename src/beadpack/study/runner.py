@@ -1,0 +1,348 @@
+"""Campaigns: series × samples × pressure levels as resumable task chains (the paper's study, §III–VI).
+
+A campaign is described once in a TOML file (:func:`load_spec`, format in
+``docs/campaigns.md``) and run by :func:`run_campaign`.  Every sample's path is a
+chain of steps::
+
+    L00_prep → L01_pressure → L01_analyse, L01_moduli[, L01_moduli_frictionless, L01_triaxial]
+             → L02_pressure → ...
+
+A measurement step only reads its level's state, so it runs beside the next
+pressure step.  Steps run in a local process pool (one worker per core,
+numba limited to one thread each), in-process (``workers=0``), or on a
+dask.distributed cluster (``scheduler="tcp://HOST:PORT"``).  Each finished step
+is checkpointed atomically: the state (HDF5, :func:`beadpack.io.save_packing`)
+first, then the step record (JSON), which marks the step done.  A rerun of the
+same spec skips every step with a record; a changed spec is refused unless
+``new_output=True``.  The results are one tidy table (a row per sample, level and
+moduli variant) and a summary (mean and s.d. over samples), as Parquet and CSV.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+import json
+import os
+import time
+import traceback
+import warnings
+from pathlib import Path
+from typing import Any
+
+from beadpack.study.executors import _make_executor
+from beadpack.study.plan import _sample_dir, build_plan
+from beadpack.study.spec import _STATE_KINDS, CampaignError, CampaignSpec, load_spec, spec_hash
+from beadpack.study.steps import _run_step, code_fingerprint
+from beadpack.study.tables import write_tables
+
+# ---------------------------------------------------------------------------
+# output folder, log, resume
+# ---------------------------------------------------------------------------
+
+
+class _Log:
+    def __init__(self, path: Path):
+        self.path = path
+
+    def __call__(self, msg: str) -> None:
+        stamp = _dt.datetime.now().isoformat(timespec="seconds")
+        with open(self.path, "a", encoding="utf-8") as f:
+            f.write(f"{stamp} {msg}\n")
+
+
+def _is_campaign_folder(folder: Path) -> bool:
+    return (folder / "campaign.json").is_file()
+
+
+def _next_free(folder: Path) -> Path:
+    k = 2
+    while (folder.parent / f"{folder.name}-{k}").exists():
+        k += 1
+    return folder.parent / f"{folder.name}-{k}"
+
+
+def _open_output(spec: CampaignSpec, h: str, new_output: bool, spec_text: str | None) -> tuple[Path, bool]:
+    """The output folder: created, or an existing one of the same spec (resume). Returns (folder, resumed)."""
+    from beadpack.core.version import __version__
+    from beadpack.io.atomic import atomic_write_json, atomic_write_text
+
+    out = spec.output_path.resolve()
+    if out.exists() and not out.is_dir():
+        raise CampaignError(f"output {out} exists and is not a folder")
+    occupied = out.is_dir() and any(out.iterdir())
+    if occupied and new_output:
+        out = _next_free(out)
+        occupied = False
+    if occupied:
+        if not _is_campaign_folder(out):
+            raise CampaignError(f"output folder {out} is not empty and holds no campaign; choose another output")
+        old = json.loads((out / "campaign.json").read_text())
+        if old.get("hash") != h:
+            raise CampaignError(
+                f"output folder {out} holds a campaign with a different spec (hash {old.get('hash', '?')[:12]} "
+                f"≠ {h[:12]}); rerun with --new-output to write to a new folder"
+            )
+        return out, True
+    out.mkdir(parents=True, exist_ok=True)
+    if spec_text is not None:
+        atomic_write_text(out / "spec.toml", spec_text)
+    meta = {
+        "format": "beadpack-campaign", "version": 1, "hash": h, "spec": spec.to_dict(),
+        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"), "beadpack_version": __version__,
+        "code": code_fingerprint(), "source": spec.source,
+    }  # fmt: skip
+    atomic_write_json(out / "campaign.json", meta)
+    return out, False
+
+
+def _clean_stale(out: Path) -> int:
+    # temporary files of writers killed mid-write (beadpack.io.temporary_path)
+    k = 0
+    for sub in ("states", "steps"):
+        for f in (out / sub).rglob("*.tmp-*") if (out / sub).is_dir() else ():
+            f.unlink(missing_ok=True)
+            k += 1
+    return k
+
+
+def _step_done(out: Path, task: dict) -> bool:
+    rec = out / task["record"]
+    if not rec.is_file():
+        return False
+    if task["state_out"] and not (out / task["state_out"]).is_file():
+        return False
+    try:
+        json.loads(rec.read_text())
+    except (OSError, ValueError):
+        return False
+    return True
+
+
+def _fmt_record(rec: dict) -> str:
+    s = f"{rec['seconds']:.1f} s"
+    if rec["kind"] in _STATE_KINDS:
+        rep = (rec.get("report") or {}) if isinstance(rec.get("report"), dict) else {}
+        eq = rep.get("equilibrium") or {}
+        parts = [s, f"P_target={rec['P_target']:.4g} Pa", f"phi={rec.get('phi', float('nan')):.4f}"]
+        if rep:
+            parts.append(f"steps={rep.get('steps')} converged={rep.get('converged')}")
+            if rep.get("inertia_max") is not None:
+                parts.append(f"I_max={rep['inertia_max']:.2e}")
+        if eq:
+            parts.append(
+                "eq: " + " ".join(f"{k}={eq[k]:.2e}" for k in ("force", "torque", "stress", "kinetic") if k in eq)
+            )
+            if "pressure" in eq:
+                parts.append(f"P={eq['pressure']:.4g} Pa")
+        parts.append(rec.get("method", ""))
+        return " ".join(parts)
+    res = rec.get("result") or {}
+    parts = [s]
+    for k in ("z_star", "x0", "B", "G", "nu"):
+        if isinstance(res.get(k), int | float):
+            parts.append(f"{k}={res[k]:.4g}")
+    if rec.get("error"):
+        parts.append(f"ERROR {rec['error']}")
+    if rec.get("warnings"):
+        parts.append(f"warnings: {'; '.join(rec['warnings'])[:300]}")
+    return " ".join(parts)
+
+
+# ---------------------------------------------------------------------------
+# the runner
+# ---------------------------------------------------------------------------
+
+
+def run_campaign(
+    spec_path: str | os.PathLike | CampaignSpec,
+    *,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    new_output: bool = False,
+    progress: bool = True,
+    output: str | os.PathLike | None = None,
+    scheduler_timeout: float = 10.0,
+) -> dict:
+    """Run (or resume) a campaign; returns a summary dict.
+
+    ``workers``: local pool size (default: the usable cores; 0 = run in this
+    process).  ``scheduler``: ``tcp://HOST:PORT`` of a dask.distributed scheduler
+    (the output folder must be visible to every worker at the same path).
+    ``new_output``: write to a new folder (``OUTPUT-2``, ...) instead of refusing
+    when the output folder holds a different spec.  ``output`` overrides the
+    spec's folder.  Raises :class:`SpecError` or :class:`CampaignError` before
+    anything is written when the spec or the scheduler is bad.
+
+    The returned dict: ``output`` (folder), ``resumed``, ``steps`` (total),
+    ``skipped``, ``ran``, ``failed``, ``seconds``, ``results`` / ``summary``
+    (Parquet paths), ``rows``, ``backend``.
+    """
+    t_start = time.perf_counter()
+    spec_text = None
+    if isinstance(spec_path, CampaignSpec):
+        spec = spec_path
+    else:
+        spec = load_spec(spec_path)
+        spec_text = Path(spec_path).read_text()
+    if output is not None:
+        spec = dataclasses.replace(spec, output=str(Path(output).resolve()))
+    h = spec_hash(spec)
+    plan = build_plan(spec)
+    ex = _make_executor(scheduler, workers, scheduler_timeout)  # fails before anything is written
+    try:
+        out, resumed = _open_output(spec, h, new_output, spec_text)
+        log = _Log(out / "campaign.log")
+        stale = _clean_stale(out)
+        head = f"START campaign {spec.name!r} hash {h[:12]} ({len(plan)} steps) on {ex.label}"
+        head += " (resume)" if resumed else ""
+        log(head + (f"; removed {stale} stale temporary file(s)" if stale else ""))
+        old_code = json.loads((out / "campaign.json").read_text()).get("code")
+        if resumed and old_code and old_code != code_fingerprint():
+            msg = (
+                f"beadpack's code changed since this campaign started ({old_code[:12]} -> "
+                f"{code_fingerprint()[:12]}): new steps use the new code; each step record keeps its code hash"
+            )
+            log("WARNING " + msg)
+            warnings.warn(msg, stacklevel=2)
+        done = {t["id"] for t in plan if _step_done(out, t)}
+        n_skip = len(done)
+        for t in plan:
+            if t["id"] in done:
+                log(f"SKIP {t['id']} (done)")
+        stats = _drive(ex, plan, done, out, log, spec, progress)
+    except KeyboardInterrupt:
+        ex.close(cancel=True)
+        raise
+    else:
+        ex.close()
+    if stats["failed"]:
+        first = stats["failed"][0]
+        log(f"END with {len(stats['failed'])} failed step(s)")
+        raise CampaignError(
+            f"{len(stats['failed'])} step(s) failed, first {first[0]}: {first[1]}; finished steps are checkpointed "
+            f"in {out}: rerun the same command to resume (log: {out / 'campaign.log'})"
+        )
+    tables = write_tables(out, spec, plan)
+    secs = time.perf_counter() - t_start
+    log(f"END all {len(plan)} steps done ({n_skip} skipped, {stats['ran']} run) in {secs:.1f} s; "
+        f"{tables['rows']} table rows")  # fmt: skip
+    return {
+        "output": str(out), "resumed": resumed, "steps": len(plan), "skipped": n_skip, "ran": stats["ran"],
+        "failed": 0, "seconds": secs, "backend": ex.label, **tables,
+    }  # fmt: skip
+
+
+def _drive(ex, plan: list[dict], done: set, out: Path, log: _Log, spec: CampaignSpec, progress: bool) -> dict:
+    """Submit every ready step, keep up to the executor's slots busy, until all are done or blocked."""
+    from contextlib import nullcontext
+
+    pending = [t for t in plan if t["id"] not in done]
+    running: dict[Any, dict] = {}
+    failed: list[tuple[str, str]] = []
+    dead: set[str] = set()
+    ran = 0
+    bars = _Bars(spec, plan, done) if progress else None
+    ctx = bars.live if bars is not None else nullcontext()
+    limit = max(ex.slots, 1) * 2  # keep the queue a little ahead of the workers
+    with ctx:
+        while pending or running:
+            # submit ready steps in plan order
+            still = []
+            for t in pending:
+                if any(n in dead for n in t["needs"]):
+                    dead.add(t["id"])
+                    log(f"BLOCKED {t['id']} (an earlier step failed)")
+                    continue
+                if len(running) < limit and all(n in done for n in t["needs"]):
+                    running[ex.submit(_run_step, t, str(out))] = t
+                    if bars:
+                        bars.started(t)
+                else:
+                    still.append(t)
+            pending = still
+            if not running:
+                break
+            finished = [f for f in running if f.done()]
+            if not finished:
+                time.sleep(0.1)
+                if bars:
+                    bars.refresh()
+                continue
+            for f in finished:
+                t = running.pop(f)
+                exc = f.exception()
+                if exc is not None:
+                    msg = f"{type(exc).__name__}: {exc}"
+                    tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+                    log(f"FAIL {t['id']} {msg}\n{tb}")
+                    failed.append((t["id"], msg))
+                    dead.add(t["id"])
+                    continue
+                rec = f.result()
+                done.add(t["id"])
+                ran += 1
+                tag = "DONE" if not rec.get("error") else "DONE(measurement failed)"
+                rep = rec.get("report") if isinstance(rec.get("report"), dict) else {}
+                if rec["kind"] in _STATE_KINDS and rep and rep.get("converged") is False:
+                    tag = "DONE(NOT EQUILIBRATED)"
+                    if spec.protocol["require_equilibrium"]:
+                        failed.append((t["id"], "not equilibrated (protocol.require_equilibrium = true)"))
+                        dead.add(t["id"])
+                        done.discard(t["id"])
+                        (out / t["record"]).unlink(missing_ok=True)  # not done: a rerun retries it
+                log(f"{tag} {t['id']} {_fmt_record(rec)}")
+                if bars:
+                    bars.finished(t)
+    return {"ran": ran, "failed": failed}
+
+
+class _Bars:
+    """Rich progress: all steps (with ETA), samples finished, levels finished per series."""
+
+    def __init__(self, spec: CampaignSpec, plan: list[dict], done: set):
+        from rich.console import Console
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
+
+        self.progress = Progress(
+            TextColumn("{task.description:<22}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+            TextColumn("eta"), TimeRemainingColumn(), transient=False, console=Console(stderr=True),
+        )  # fmt: skip
+        self.live = self.progress
+        self.left: dict[str, int] = {}
+        for t in plan:
+            key = _sample_dir(t["series"], t["sample"])
+            self.left[key] = self.left.get(key, 0) + (t["id"] not in done)
+        n_samples = len(self.left)
+        self.all = self.progress.add_task("steps", total=len(plan), completed=len(done))
+        self.samples = self.progress.add_task(
+            "samples", total=n_samples, completed=sum(1 for v in self.left.values() if v == 0)
+        )
+        self.series = {}
+        for s in spec.series:
+            lv = [t for t in plan if t["series"] == s and t["kind"] == "pressure"]
+            self.series[s] = self.progress.add_task(
+                f"series {s}: levels", total=len(lv), completed=sum(t["id"] in done for t in lv)
+            )
+
+    def started(self, t: dict) -> None:
+        pass
+
+    def refresh(self) -> None:
+        self.progress.refresh()
+
+    def finished(self, t: dict) -> None:
+        self.progress.advance(self.all)
+        if t["kind"] == "pressure":
+            self.progress.advance(self.series[t["series"]])
+        key = _sample_dir(t["series"], t["sample"])
+        self.left[key] -= 1
+        if self.left[key] == 0:
+            self.progress.advance(self.samples)

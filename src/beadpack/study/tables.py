@@ -1,0 +1,209 @@
+"""TODO docstring (campaign)."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from beadpack.core.errors import ParameterError
+from beadpack.study.plan import build_plan
+from beadpack.study.spec import KEY_COLUMNS, CampaignSpec
+
+# ---------------------------------------------------------------------------
+# results: tidy table and summary
+# ---------------------------------------------------------------------------
+
+#: keys dropped from the tables: wall-clock times differ between identical runs
+_VOLATILE = {"seconds", "wall_time"}
+#: 1-D lists up to this length become indexed columns; longer ones a JSON string
+_MAX_EXPAND = 16
+
+
+def _is_volatile(key: str) -> bool:
+    # wall-clock times (moduli "seconds", solver "factor_s", triaxial "wall_time")
+    return (
+        key in _VOLATILE
+        or key.endswith(("_seconds", "wall_time"))
+        or (key.startswith(("solver_info_", "triax_solver_info_")) and key.endswith("_s"))
+    )
+
+
+def flatten(d: dict, prefix: str = "") -> dict:
+    """Flatten a record for a table: dicts recurse (``a_b``), 3×3 → ``k_11``…``k_33``,
+    6×6 → ``k_11``…``k_66`` (Voigt), short 1-D lists → ``k_0``…, long lists → JSON text,
+    ``None`` → NaN."""
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if _is_volatile(k) or _is_volatile(key):
+            continue
+        if isinstance(v, dict):
+            out.update(flatten(v, key + "_"))
+        elif isinstance(v, list | tuple):
+            if v and all(isinstance(r, list | tuple) for r in v):
+                if all(len(r) == len(v) for r in v) and len(v) in (3, 6):
+                    for a, row in enumerate(v):
+                        for b, x in enumerate(row):
+                            out[f"{key}_{a + 1}{b + 1}"] = _scalar(x)
+                else:
+                    out[key] = json.dumps(v)
+            elif len(v) <= _MAX_EXPAND and all(not isinstance(x, list | tuple | dict) for x in v):
+                for a, x in enumerate(v):
+                    out[f"{key}_{a}"] = _scalar(x)
+            else:
+                out[key] = json.dumps(v)
+        else:
+            out[key] = _scalar(v)
+    return out
+
+
+def _scalar(x: Any) -> Any:
+    if x is None:
+        return math.nan
+    if isinstance(x, bool | int | float | str):
+        return x
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        return str(x)
+
+
+def _collect_rows(out: Path, plan: list[dict]) -> list[dict]:
+    recs = {}
+    for t in plan:
+        f = out / t["record"]
+        if f.is_file():
+            recs[t["id"]] = json.loads(f.read_text())
+    rows = []
+    for t in plan:
+        if t["kind"] != "pressure" or t["id"] not in recs:
+            continue
+        base = t["id"].rsplit("/", 1)[0] + f"/L{t['level']:02d}_"
+        prec = recs[t["id"]]
+        key = {
+            "series": t["series"], "variant": "standard", "sample": t["sample"], "seed": t["seed"],
+            "level": t["level"], "branch": t["branch"], "P_target": t["P_target"], "n": t["spec"]["n"],
+        }  # fmt: skip
+        rep = prec.get("report") or {}
+        eq = rep.get("equilibrium") or {}
+        common = {
+            "eq_converged": rep.get("converged", math.nan), "eq_steps": rep.get("steps", math.nan),
+            "eq_inertia_max": rep.get("inertia_max", math.nan),
+        }  # fmt: skip
+        for k in ("force", "torque", "stress", "kinetic", "ok"):
+            common[f"eq_{k}"] = eq.get(k, math.nan)
+        ana = recs.get(base + "analyse", {}).get("result") or {}
+        common.update(flatten(ana))
+        tri = recs.get(base + "triaxial")
+        if tri is not None:
+            common.update(flatten(tri.get("result") or {}, "triax_"))
+        for kind, variant in (("moduli", "standard"), ("moduli_frictionless", "frictionless")):
+            mrec = recs.get(base + kind)
+            if mrec is None:
+                if kind == "moduli":
+                    rows.append({**key, **common})
+                continue
+            mod = flatten(mrec.get("result") or {})
+            row = {**key, "variant": variant, **common}
+            for k, v in mod.items():
+                if k in ana and k not in key:
+                    row[f"analysis_{k}"] = row.pop(k)  # the moduli value (its rattler rule) wins
+                row[k] = v
+            if mrec.get("error"):
+                row["moduli_error"] = mrec["error"]
+            rows.append(row)
+    return rows
+
+
+def summarise(df):
+    """Mean and s.d. over samples per (series, variant, branch, level): columns ``X_mean``, ``X_sd``."""
+    import pandas as pd
+
+    if df.empty:
+        return pd.DataFrame()
+    keys = ["series", "variant", "branch", "level", "P_target", "n"]
+    num = [c for c in df.columns if c not in KEY_COLUMNS and pd.api.types.is_numeric_dtype(df[c])
+           and not pd.api.types.is_bool_dtype(df[c])]  # fmt: skip
+    g = df.groupby(keys, sort=False, dropna=False)
+    mean = g[num].mean().add_suffix("_mean")
+    sd = g[num].std(ddof=1).add_suffix("_sd")
+    cnt = g.size().rename("n_samples")
+    res = pd.concat([cnt, mean, sd], axis=1)
+    order = ["n_samples"] + [c for pair in zip(mean.columns, sd.columns, strict=True) for c in pair]
+    return res[order].reset_index()
+
+
+def write_tables(out: Path, spec: CampaignSpec | None = None, plan: list[dict] | None = None) -> dict:
+    """Build and write ``results.{parquet,csv}`` and ``summary.{parquet,csv}`` from the step records."""
+    import pandas as pd
+
+    from beadpack.io.atomic import atomic_write
+
+    if plan is None:
+        if spec is None:
+            spec = CampaignSpec.from_dict(json.loads((out / "campaign.json").read_text())["spec"])
+        plan = build_plan(spec)
+    rows = _collect_rows(out, plan)
+    df = pd.DataFrame(rows)
+    if not df.empty:
+        order = ["series", "variant", "sample", "level"]
+        rank = {"series": {s: k for k, s in enumerate(dict.fromkeys(t["series"] for t in plan))},
+                "variant": {"standard": 0, "frictionless": 1}}  # fmt: skip
+        df = df.sort_values(order, key=lambda c: c.map(rank[c.name]) if c.name in rank else c, kind="stable")
+        df = df.reset_index(drop=True)
+    summ = summarise(df)
+    paths = {}
+    for name, table in (("results", df), ("summary", summ)):
+        pq = out / f"{name}.parquet"
+        atomic_write(pq, lambda tmp, t=table: t.to_parquet(tmp, index=False))
+        atomic_write(out / f"{name}.csv", lambda tmp, t=table: t.to_csv(tmp, index=False))
+        paths[name] = str(pq)
+    return {"results": paths["results"], "summary": paths["summary"], "rows": len(df)}
+
+
+def read_results(results: str | os.PathLike):
+    """The tidy table of a campaign folder (or of a ``.parquet`` / ``.csv`` file) as a DataFrame."""
+    import pandas as pd
+
+    p = Path(results)
+    if p.is_dir():
+        for name in ("results.parquet", "results.csv"):
+            if (p / name).is_file():
+                p = p / name
+                break
+        else:
+            raise ParameterError(f"results = {str(results)!r}: no results.parquet or results.csv in that folder")
+    if not p.is_file():
+        raise ParameterError(f"results = {str(results)!r} is not a file or a campaign folder")
+    return pd.read_parquet(p) if p.suffix == ".parquet" else pd.read_csv(p)
+
+
+#: columns of :func:`summary_markdown` by default: (column, header, format)
+REPORT_COLUMNS = (
+    ("phi", "Φ", ".4f"), ("z_star", "z*", ".3f"), ("x0", "x₀", ".3f"), ("B", "B (MPa)", ".1f"),
+    ("G", "G (MPa)", ".1f"), ("nu", "ν*", ".3f"), ("VP", "V_P (m/s)", ".0f"), ("VS", "V_S (m/s)", ".0f"),
+)  # fmt: skip
+
+
+def summary_markdown(results, columns=REPORT_COLUMNS) -> str:
+    """A Markdown table of the summary, mean ± s.d. per series, variant and level (for reports)."""
+    import pandas as pd
+
+    p = Path(results)
+    summ = pd.read_parquet(p / "summary.parquet") if p.is_dir() else pd.read_parquet(p)
+    cols = [c for c in columns if f"{c[0]}_mean" in summ.columns]
+    head = ["series", "variant", "branch", "P (Pa)", "samples"] + [c[1] for c in cols]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for _, r in summ.iterrows():
+        cells = [str(r["series"]), str(r["variant"]), str(r["branch"]), f"{r['P_target']:.3g}", str(r["n_samples"])]
+        for c, _, fmt in cols:
+            scale = 1e-6 if c in ("B", "G", "E") else 1.0
+            m, sd = r[f"{c}_mean"] * scale, r[f"{c}_sd"] * scale
+            cells.append(format(m, fmt) + ("" if not np.isfinite(sd) else f" ± {format(sd, fmt)}"))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
