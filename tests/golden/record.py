@@ -55,11 +55,12 @@ def moduli_record(path: Path, frictionless: bool, solver: str) -> dict:
 
 
 def available_solvers() -> list[str]:
-    try:
-        import sksparse.cholmod  # noqa: F401
-    except ImportError:
-        return [s for s in SOLVERS if s != "cholmod"]
-    return list(SOLVERS)
+    """The solvers installed here: CHOLMOD and AMG are optional extras, CG is always there."""
+    import importlib.util
+
+    have = {"cholmod": importlib.util.find_spec("sksparse") is not None,
+            "amg": importlib.util.find_spec("pyamg") is not None, "cg": True}
+    return [s for s in SOLVERS if have[s]]
 
 
 def record_outputs() -> dict:

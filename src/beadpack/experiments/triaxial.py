@@ -50,6 +50,7 @@ from beadpack.core.validate import check_range
 from beadpack.engine.cell import CellControl
 from beadpack.engine.dynamics import Simulation
 from beadpack.engine.equilibrium import EquilibriumCriteria, equilibrium_report
+from beadpack.engine.network import mobilized_fraction
 from beadpack.engine.state import Packing
 from beadpack.experiments.triaxial_curves import (
     ELASTIC_TOLERANCE,
@@ -409,14 +410,6 @@ def _initial_moduli(packing: Packing, given, sliding: bool) -> tuple[float, floa
     return Ea, na, float(res.E), float(res.nu), "stiffness matrix", E_sl
 
 
-def _mobilized_fraction(c, mu: float, threshold: float = 0.99) -> float:
-    """Fraction of contacts with |T| > threshold · μN: those slide after a minute strain increment."""
-    if not (mu > 0 and math.isfinite(mu)) or len(c) == 0:
-        return math.nan
-    m = np.linalg.norm(c.T, axis=1) / (mu * c.N)
-    return float(np.mean(m > threshold))
-
-
 # ---------------------------------------------------------------------------
 # the tests
 # ---------------------------------------------------------------------------
@@ -639,7 +632,7 @@ def triaxial_test(
         initial_network=ini,
         isotropic=iso,
         tables=tables,
-        mobilized_fraction=_mobilized_fraction(c0, packing.law.mu),
+        mobilized_fraction=mobilized_fraction(c0, packing.law.mu),
         E_matrix_sliding=E_sl,
     )
     return res
