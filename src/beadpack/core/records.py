@@ -1,4 +1,4 @@
-"""TODO docstring (io)."""
+"""JSON records: one coercion of numpy scalars, arrays, dataclasses and paths to JSON, used by every writer."""
 
 from __future__ import annotations
 
@@ -30,3 +30,14 @@ def to_json(obj: Any, *, name: str = "value", indent: int | None = None) -> str:
         return json.dumps(obj, default=_json_default, indent=indent, sort_keys=True)
     except (TypeError, ValueError) as exc:
         raise ParameterError(f"{name} cannot be stored as JSON: {exc}") from None
+
+
+def jsonable(obj: Any) -> Any:
+    """``obj`` as plain Python (dict, list, str, int, float, bool, None): the value ``to_json`` writes."""
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, (str, int, float, bool)) or obj is None:
+        return obj
+    return jsonable(_json_default(obj))

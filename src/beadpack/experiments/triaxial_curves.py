@@ -1,4 +1,5 @@
-"""TODO docstring (triaxial)."""
+"""Reading a triaxial curve (§VII): the initial fit window, the elastic threshold (5 % from eq. 31), the
+unloading analysis and power-law fits of thresholds against pressure."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""TODO docstring (triaxial)."""
+"""Writing a triaxial test out: its tidy table, JSON record and figures (q/P and ε_v against ε₁, Figs. 12–15),
+and the `beadpack triaxial` command body."""
 
 from __future__ import annotations
 
