@@ -38,6 +38,8 @@ def jsonable(obj: Any) -> Any:
         return {str(k): jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
         return [jsonable(v) for v in obj]
+    if isinstance(obj, np.generic):  # before the float test: np.float64 is a float
+        return obj.item()
     if isinstance(obj, (str, int, float, bool)) or obj is None:
         return obj
     return jsonable(_json_default(obj))
