@@ -17,15 +17,15 @@ venv: $(VENV)/bin/python
 
 run: $(VENV)/bin/python
 	$(PY) -m pip install -q -e .
-	$(VENV)/bin/beadpack demo
+	$(VENV)/bin/beadpack demo --force
 
 test: $(VENV)/bin/python
 	$(PY) -m pip install -q -e ".[$(EXTRAS)]"
-	$(PY) -m ruff check src tests benchmarks
+	$(PY) -m ruff check src tests benchmarks docs
 	NUMBA_CACHE_DIR=$(CURDIR)/.numba_cache $(PY) -m pytest
 
 lint: venv
-	$(PY) -m ruff check src tests benchmarks
+	$(PY) -m ruff check src tests benchmarks docs
 
 bench: venv
 	$(PY) benchmarks/bench_engine.py

@@ -33,12 +33,13 @@ CACHE = HERE / ".cache"
 def build_state(n: int, path: Path) -> None:
     from beadpack.engine.contact_law import ContactLaw
     from beadpack.io.hdf5 import save_packing
-    from beadpack.protocols.gas import compress_gas
+    from beadpack.protocols.gas import granular_gas, jam
     from beadpack.structure.microstructure import analyse
 
     t0 = time.perf_counter()
     # a timing state needs density and contacts, not a converged equilibrium
-    p, rep = compress_gas(n, 2e6, seed=7, mu=0.0, minimize=False, max_steps=40_000)
+    p = granular_gas(n, 0.45, seed=7, law=ContactLaw(mu=0.0))
+    rep = jam(p, 2e6, minimize=False, max_steps=40_000)
     p.law = ContactLaw(mu=0.3)
     rec = analyse(p)
     print(
@@ -54,11 +55,11 @@ def time_beadpack(state: Path, steps: int, threads: int, repeats: int) -> dict:
     code = f"""
 import json, time, numba
 numba.set_num_threads({threads})
-from beadpack.io import load_packing
-from beadpack.dynamics import Simulation
-from beadpack.cell import CellControl
+from beadpack.io.hdf5 import load_packing
+from beadpack.engine.dynamics import Simulation
+from beadpack.engine.cell import CellControl
 p = load_packing({str(state)!r})
-sim = Simulation(p, CellControl.fixed(), cundall=0.0, check_every=1000)
+sim = Simulation(p, CellControl.fixed(), cundall=0.0, refresh_every=1000)
 sim.run(300)  # compile and warm up
 out = []
 for _ in range({repeats}):

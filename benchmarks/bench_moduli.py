@@ -1,4 +1,4 @@
-"""Time all load cases and every estimate (``beadpack.elasticity.moduli``) on n = 4000 and n = 32000.
+"""Time all load cases and every estimate (``beadpack.elastic.moduli.moduli``) on n = 4000 and n = 32000.
 
 State: an FCC lattice at P whose grains are shrunk by random amounts, which
 opens part of the contacts ("random bond dilution", mean backbone coordination
@@ -29,6 +29,7 @@ import numpy as np
 
 from beadpack.elastic.assembly import assemble
 from beadpack.elastic.moduli import moduli
+from beadpack.elastic.options import SolverOptions
 from beadpack.elastic.solvers import HAVE_CHOLMOD
 from beadpack.protocols.lattice import fcc
 
@@ -92,7 +93,7 @@ def run(p, solver: str, repeat: int):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             t, c = time.perf_counter(), time.process_time()
-            res = moduli(p, solver=solver)
+            res = moduli(p, solver=SolverOptions(method=solver))
             times.append(time.perf_counter() - t)
             cpu.append(time.process_time() - c)
     return statistics.median(times), min(times), statistics.median(cpu), res
@@ -143,7 +144,7 @@ def main(argv=None):
             med, best, cpu, res = run(p, solver, rep)
             print(
                 f"  solver={res.solver:8s} median={med:.2f}s best={best:.2f}s cpu={cpu:.2f}s (x{rep})  "
-                f"B={res.B:.4e} G={res.G:.4e} Pa  info={res.extra.get('solver_info')}"
+                f"B={res.B:.4e} G={res.G:.4e} Pa  info={res.solver_info}"
             )
 
 

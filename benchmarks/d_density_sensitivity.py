@@ -13,13 +13,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import time
 
 from beadpack.engine.cell import CellControl
 from beadpack.engine.contact_law import ContactLaw
 from beadpack.engine.equilibrium import EquilibriumCriteria
-from beadpack.protocols.gas import granular_gas
+from beadpack.protocols.gas import gas_velocity, granular_gas
 from beadpack.protocols.sliding import release_sliding
 from beadpack.protocols.stages import FAST_CUNDALL, GAS_INERTIA, QUASISTATIC_INERTIA, equilibrate
 from beadpack.structure.microstructure import analyse
@@ -43,7 +42,7 @@ VARIANTS = [
 
 def run(n: int, pressure: float, seed: int, inertia=GAS_INERTIA, velocity=0.1, phi0=0.45, zeta=0.98) -> dict:
     t0 = time.perf_counter()
-    v = velocity * math.sqrt(1e-3 * 1e3 / 2500.0)
+    v = gas_velocity(velocity)  # in units of √(P_v/ρ), P_v = 1 Pa
     p = granular_gas(n, phi0, seed=seed, law=ContactLaw(mu=0.3, zeta=zeta), velocity=v)
     loose = EquilibriumCriteria().scaled(100.0)
     equilibrate(p, CellControl.isotropic(pressure, inertia=inertia), name="gas", cundall=0.0,

@@ -40,8 +40,10 @@ def main() -> None:
         if dest.resolve() == f.resolve():
             raise SystemExit(f"--out {out} holds the input {f}: choose another folder")
         p = load_packing(f)
-        ctl = p.meta.get("_cell_control") or []
-        ctl = dict(ast.literal_eval(ctl) if isinstance(ctl, str) else ctl)  # the stress target of the run
+        # the stress target of the run that made the state: the integrator's record (or, in states saved
+        # before it existed, meta["_cell_control"])
+        ctl = (p.integrator or {}).get("control") or p.meta.get("_cell_control") or []
+        ctl = dict(ast.literal_eval(ctl) if isinstance(ctl, str) else ctl)
         pressure = float(ctl["stress"][0]) if "stress" in ctl else float(p.stress().trace() / 3.0)
         before = sliding_count(p.contacts(), p.law.mu)
         steps = 0

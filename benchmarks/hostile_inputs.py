@@ -218,8 +218,11 @@ STATE_MUTATIONS: dict[str, tuple[str, Callable, tuple[str, ...]]] = {
     "dt-nan": ("NaN time step dt", set_scalar("dt", float("nan")), DT),
     "pair-j-neg": ("pair_j[0] = -1", set_item("pair_j", 0, -1), PAIR),
     "pair-i-eq-j": ("pair_i[0] == pair_j[0] (self contact)", pair_i_eq_j, PAIR),
-    "pos-str": ("pos stored as byte strings", replace_dataset("pos", lambda o, np: np.full(o.shape, b"x1.0", "S8")),
-                POS + ("dtype",)),  # fmt: skip
+    "pos-str": (
+        "pos stored as byte strings",
+        replace_dataset("pos", lambda o, np: np.full(o.shape, b"x1.0", "S8")),
+        POS + ("dtype",),
+    ),
     "pos-shape": ("pos of shape (n, 2)", replace_dataset("pos", lambda o, np: o[:, :2].copy()), POS),
 }
 ACCEPTANCE_MUTATIONS = ("pos-nan", "pos-inf", "radius-neg", "pair-j-ge-n")
@@ -435,12 +438,17 @@ def build_cases() -> list[Case]:
     add(spec_case("spec-per-decade-inf", "spec with pressure.per_decade = inf", ("per_decade", "pressure.per_decade"),
                   spec_toml(pressure={"levels": None, "preset": '"compression"', "start": "1e4", "peak": "1e5",
                                       "per_decade": "inf"})))  # fmt: skip
-    add(spec_case("spec-start-gt-peak", "spec with pressure.start = 1 MPa > peak = 100 kPa",
-                  ("start", "peak", "pressure.start", "pressure.peak"),
-                  spec_toml(pressure={"levels": None, "preset": '"compression"', "start": "1e6", "peak": "1e5"})))
+    add(
+        spec_case(
+            "spec-start-gt-peak",
+            "spec with pressure.start = 1 MPa > peak = 100 kPa",
+            ("start", "peak", "pressure.start", "pressure.peak"),
+            spec_toml(pressure={"levels": None, "preset": '"compression"', "start": "1e6", "peak": "1e5"}),
+        )
+    )
     add(spec_case("spec-prepare-colon", "spec with protocol.prepare = ':'", ("prepare", "protocol.prepare"),
                   spec_toml(extra='[protocol]\nprepare = ":"')))  # fmt: skip
-    add(spec_case("spec-non-utf8", "spec file with non-UTF-8 bytes", ("spec.toml", "UTF-8", "utf-8", "encoding"),
+    add(spec_case("spec-non-utf8", "spec file with non-UTF-8 bytes", ("spec.toml",),
                   b"# caf\xe9 \xff\xfe\n" + spec_toml().encode()))  # fmt: skip
     add(spec_case("spec-invalid-toml", "spec that is not valid TOML", ("spec.toml", "TOML"),
                   spec_toml().replace("n = 32", "n = = 32")))  # fmt: skip
@@ -459,8 +467,15 @@ def build_cases() -> list[Case]:
     add(Case("export-gsd-missing", ["export", "base.h5", "-f", "gsd", "-o", "s.gsd"],
              "export -f gsd without the gsd package", ("gsd",), (copy("base", "base.h5"),), needs=("base",),
              na_if="gsd"))  # fmt: skip
-    add(Case("figures-not-campaign", ["figures", "notcamp"], "figures of a folder that is not a campaign",
-             ("notcamp", "results", "campaign"), (mkdir("notcamp"), text("notcamp/readme.txt", "not a campaign\n"))))
+    add(
+        Case(
+            "figures-not-campaign",
+            ["figures", "notcamp"],
+            "figures of a folder that is not a campaign",
+            ("notcamp", "results", "campaign"),
+            (mkdir("notcamp"), text("notcamp/readme.txt", "not a campaign\n")),
+        )
+    )
     add(Case("cycle-levels-typo-rerun", ["cycle", "base.h5", "--levels", "12000,1.5e4x", "-o", "cyc"],
              "cycle --levels with a typo, then the corrected rerun (must not be refused)", ("levels", "--levels"),
              (copy("base", "base.h5"),), then=["cycle", "base.h5", "--levels", "12000,15000", "-o", "cyc"],
@@ -490,6 +505,8 @@ ANSI = re.compile(r"\x1b\[[0-9;?]*[A-Za-z]|\x1b\][^\x07]*\x07")
 PROGRESS = re.compile(
     r"\b\d+\s+steps\b|^\s*\[[^\]\n]+\] step \d+|━+\s+\d+%|\d+%\|| it/s\b|^resuming after level|^level \d+:", re.M
 )
+#: a catch-all wrapper of an unexpected exception is one line, but not a validation of the input
+INTERNAL = re.compile(r"\binternal error\b", re.I)
 WRAPPER = (
     "import os, resource, sys\n"
     "m = int(sys.argv[1])\n"
@@ -499,6 +516,8 @@ WRAPPER = (
 )
 _RUNNING: set[subprocess.Popen] = set()
 _LOCK = threading.Lock()
+#: set on Ctrl-C: no new command starts
+_STOP = threading.Event()
 
 
 @dataclasses.dataclass
@@ -559,6 +578,8 @@ def _kill_group(p: subprocess.Popen) -> None:
 def run_step(exe: str, args: Sequence[str], cwd: Path, timeout: float, mem_bytes: int) -> Step:
     """Run ``beadpack ARGS`` in its own process group, under an address-space limit; kill the group on timeout."""
     cmd = [sys.executable, "-c", WRAPPER, str(mem_bytes), exe, *args]
+    if _STOP.is_set():
+        return Step(list(args), None, "", "harness: interrupted before the start", 0.0, False)
     t0 = time.perf_counter()
     try:
         p = subprocess.Popen(cmd, cwd=cwd, env=child_env(), stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
@@ -683,8 +704,10 @@ def _run_case(case: Case, assets: Assets, cfg: argparse.Namespace) -> Result:
     res = Result(case, "clean", steps=steps, message=pick_message(s1))
     txt = s1.stderr + "\n" + s1.stdout
     lines = lines_of(s1)
-    if s1.wall > cfg.work_seconds:
-        res.work.append(f"work ({s1.wall:.0f} s)")
+    # a loaded machine slows the start of every command: count only the time beyond a bare failing start
+    limit = cfg.work_seconds + (assets.startup or 0.0)
+    if s1.wall > limit:
+        res.work.append(f"work ({s1.wall:.0f} s > {limit:.0f} s)")
     m = PROGRESS.search(txt)
     if m:
         res.work.append(f"progress text ({m.group(0).strip()!r})")
@@ -709,6 +732,8 @@ def _run_case(case: Case, assets: Assets, cfg: argparse.Namespace) -> Result:
         r.append("message does not name the parameter")
     if not lines:
         r.append("no message")
+    if INTERNAL.search(res.message):
+        r.append("generic internal-error fallback, not a validation message")
     if res.work:
         r.append("work/write first")
     if len(steps) > 1:
@@ -860,14 +885,16 @@ def provenance(cfg: argparse.Namespace) -> str:
         return r.stdout.strip() if r.returncode == 0 else None
 
     head = git("rev-parse", "--short", "HEAD")
+    label = f", {cfg.label}" if cfg.label else ""
     if head is None:
-        return f"beadpack from `{where}` (not a git checkout)"
+        return f"beadpack from `{where}`{label}"
     dirty = git("status", "--porcelain", "--untracked-files=no")
     n = len(dirty.splitlines()) if dirty else 0
-    return f"beadpack from `{where}` at commit {head}" + (f" with {n} uncommitted tracked changes" if n else "")
+    return f"beadpack from `{where}` at commit {head}" + (f" with {n} uncommitted tracked changes" if n else "") + label
 
 
-def markdown(results: list[Result], cfg: argparse.Namespace, seconds: float, startup: float | None = None) -> str:
+def markdown(results: list[Result], cfg: argparse.Namespace, seconds: float, startup: float | None = None,
+             planned: int | None = None) -> str:  # fmt: skip
     n = len(results)
     k = sum(r.verdict == "clean" for r in results)
     bad = [r for r in results if r.verdict == "NOT CLEAN"]
@@ -877,13 +904,19 @@ def markdown(results: list[Result], cfg: argparse.Namespace, seconds: float, sta
         "",
         f"Generated by `benchmarks/hostile_inputs.py` on {_dt.datetime.now().isoformat(timespec='seconds')} "
         f"({seconds:.0f} s, --jobs {cfg.jobs}, per-case timeout {cfg.timeout:g} s, work threshold "
-        f"{cfg.work_seconds:g} s; {provenance(cfg)}).",
+        f"{cfg.work_seconds:g} s, address-space limit {cfg.mem_gb:g} GiB per command; {provenance(cfg)})."
+        + (f" **Interrupted: {n} of {planned} cases ran.**" if planned and planned > n else ""),
         "",
-        "A case is clean when it exits non-zero with one output line that names the parameter, no traceback, and no "
-        "work or write first (work: wall time over the threshold or progress text; write: any file created, changed "
-        "or removed in the case's folder, or a named path outside it created)."
-        + (f" The wall time of the first command is in brackets; one that fails at once takes about {startup:.1f} s "
-           "here." if startup else ""),
+        "A case is clean when it exits non-zero with one output line that names the parameter, no traceback, no "
+        "work or write first, and the message is not a catch-all 'internal error: ...' (work: progress text, or a "
+        "wall time over the threshold plus the time of a command that fails at once; write: any file created, "
+        "changed or removed in the case's folder, or a named path outside it created)."
+        + (
+            f" The wall time of the first command is in brackets; one that fails at once takes about {startup:.1f} s "
+            "here."
+            if startup
+            else ""
+        ),
         "",
         "| id | command | exit | message | work/write first? | verdict |",
         "|---|---|---|---|---|---|",
@@ -954,13 +987,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--only", help="comma-separated substrings or glob patterns of case ids")
     ap.add_argument("--jobs", "-j", type=int, default=1, help="cases run in parallel (thread pool)")
     ap.add_argument("--timeout", type=float, default=60.0, help="per-case timeout in s (default 60)")
-    ap.add_argument("--work-seconds", type=float, default=20.0, help="wall time that counts as work (default 20 s)")
+    ap.add_argument("--work-seconds", type=float, default=20.0, help="time beyond a failing start that is work")
     ap.add_argument("--mem-gb", type=float, default=8.0, help="address-space limit of each command (0: none)")
     ap.add_argument("--beadpack", default=default_beadpack(), help="the beadpack executable")
     ap.add_argument("--src", type=Path, help="import beadpack from this folder (PYTHONPATH) instead")
+    ap.add_argument("--label", help="what code this is, for the report header (e.g. with --src)")
     ap.add_argument("--base", type=Path, help="reuse this valid state instead of preparing one")
     ap.add_argument("--base-n", type=int, default=64, help="beads of the prepared base state (default 64)")
-    ap.add_argument("--fixture-timeout", type=float, default=300.0, help="timeout of each fixture command")
+    ap.add_argument("--fixture-timeout", type=float, default=600.0, help="timeout of each fixture command")
     ap.add_argument("--keep", action="store_true", help="keep the temporary folders")
     ap.add_argument("--list", action="store_true", help="list the cases and exit")
     cfg = ap.parse_args(argv)
@@ -1001,7 +1035,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         build_fixtures(assets, needs, cfg)
         order = sorted(cases, key=lambda c: not c.slow)  # long ones first keep the pool busy
         done = 0
-        with cf.ThreadPoolExecutor(max_workers=cfg.jobs) as pool:
+        pool = cf.ThreadPoolExecutor(max_workers=cfg.jobs)
+        try:
             futs = {pool.submit(run_case, c, assets, cfg): c for c in order}
             for fut in cf.as_completed(futs):
                 c = futs[fut]
@@ -1014,11 +1049,20 @@ def main(argv: Sequence[str] | None = None) -> int:
                 wall = sum(s.wall for s in r.steps)
                 print(f"[{done}/{len(cases)}] {c.id}: {r.verdict} ({wall:.1f} s) {r.message[:90]}", file=sys.stderr,
                       flush=True)  # fmt: skip
+        finally:
+            if len(results) < len(cases):  # interrupted: stop the rest, kill what runs
+                _STOP.set()
+                pool.shutdown(wait=False, cancel_futures=True)
+                with _LOCK:
+                    for p in list(_RUNNING):
+                        _kill_group(p)
+            pool.shutdown(wait=True)
     except KeyboardInterrupt:
-        print("interrupted: killing the running commands and writing what finished", file=sys.stderr)
+        _STOP.set()
         with _LOCK:
             for p in list(_RUNNING):
                 _kill_group(p)
+        print(f"interrupted: {len(results)} of {len(cases)} cases finished; writing those", file=sys.stderr)
     finally:
         if not cfg.keep:
             shutil.rmtree(root, ignore_errors=True)
@@ -1026,7 +1070,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"temporary folders kept in {root}", file=sys.stderr)
 
     ordered = [results[c.id] for c in cases if c.id in results]
-    md = markdown(ordered, cfg, time.perf_counter() - t0, assets.startup)
+    md = markdown(ordered, cfg, time.perf_counter() - t0, assets.startup, len(cases))
     print(md)
     if cfg.output is not None:
         try:

@@ -21,9 +21,10 @@ import numpy as np
 
 from beadpack.core.material import strain_rate_for_inertia
 from beadpack.engine.cell import CellControl
+from beadpack.engine.contact_law import ContactLaw
 from beadpack.engine.dynamics import Simulation
 from beadpack.io.hdf5 import load_packing, save_packing
-from beadpack.protocols.gas import compress_gas
+from beadpack.protocols.gas import granular_gas, jam
 
 CACHE = Path(__file__).resolve().parent / ".cache"
 
@@ -41,7 +42,8 @@ def main() -> None:
         p = load_packing(path)
     else:
         t0 = time.perf_counter()
-        p, rep = compress_gas(args.n, args.pressure, seed=args.seed, mu=0.3)
+        p = granular_gas(args.n, 0.45, seed=args.seed, law=ContactLaw(mu=0.3))
+        rep = jam(p, args.pressure)
         out.update(prepare_steps=rep.steps, prepare_seconds=time.perf_counter() - t0, converged=rep.converged)
         save_packing(p, path)
     ctl = CellControl.isotropic(args.pressure)
@@ -60,7 +62,7 @@ def main() -> None:
         q = p.copy()
         rate = strain_rate_for_inertia(inertia, float(q.mass.mean()), q.diameter, args.pressure)
         ctl = CellControl.triaxial(0.0, args.pressure, inertia=inertia)
-        sim = Simulation(q, ctl, cundall=0.0, check_every=50)
+        sim = Simulation(q, ctl, cundall=0.0, refresh_every=50)
         L0 = q.L.copy()
         worst = 0.0
         eps1 = 0.0

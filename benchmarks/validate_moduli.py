@@ -33,8 +33,8 @@ def main() -> None:
         p = load_packing(args.state)
         src = args.state
     else:
-        p, rep = compress_gas(args.n, args.pressure, seed=args.seed, mu=0.3)
-        src = f"compress_gas(n={args.n}, P={args.pressure:g}, mu=0.3), converged={rep.converged}"
+        p = compress_gas(args.n, args.pressure, seed=args.seed, mu=0.3)
+        src = f"compress_gas(n={args.n}, P={args.pressure:g}, mu=0.3), converged={p.meta['stages'][-1]['converged']}"
     t0 = time.perf_counter()
     res = moduli(p)
     C = np.asarray(res.C)

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from beadpack.elastic.moduli import moduli
+from beadpack.elastic.options import StiffnessModel
 from beadpack.io.hdf5 import load_packing
 
 
@@ -28,7 +29,7 @@ def one(path: Path, frictionless: bool = False) -> dict:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         t = time.perf_counter()
-        m = moduli(p, frictionless=frictionless)
+        m = moduli(p, StiffnessModel(frictionless=frictionless))
         wall = time.perf_counter() - t
     d = m.to_dict()
     return {

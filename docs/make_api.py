@@ -25,6 +25,15 @@ STAGES = {
 }
 
 
+def _defining_module(name: str) -> str:
+    """The stage module a constant of the facade comes from (its import line in beadpack/__init__.py)."""
+    src = Path(bp.__file__).read_text()
+    for line in src.splitlines():
+        if line.startswith("from beadpack.") and f" {name}" in line.replace(",", " "):
+            return line.split()[1]
+    return "beadpack"
+
+
 def _summary(obj) -> str:
     doc = inspect.getdoc(obj) or ""
     return doc.split("\n\n")[0].replace("\n", " ").strip()
@@ -45,9 +54,17 @@ def render() -> str:
             continue
         obj = getattr(bp, name)
         mod = getattr(obj, "__module__", None) or type(obj).__module__
+        if not (inspect.isclass(obj) or inspect.isfunction(obj)):
+            mod = _defining_module(name)
         stage = mod.split(".")[1] if mod.startswith("beadpack.") else "core"
         if not (inspect.isclass(obj) or inspect.isfunction(obj)):
-            groups[stage].append(f"### `bp.{name}`\n\n`{type(obj).__name__}` instance from `{mod}`.\n")
+            if isinstance(obj, (int, float, str)):
+                value = f"`{obj!r}`"
+            elif isinstance(obj, dict):
+                value = f"a `dict` with keys {', '.join(f'`{k}`' for k in obj)}"
+            else:
+                value = f"a `{type(obj).__name__}`: `{obj!r}`"
+            groups[stage].append(f"### `bp.{name}`\n\n{value}\n")
             continue
         kind = "class" if inspect.isclass(obj) else "function"
         groups[stage].append(

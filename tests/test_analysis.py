@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -14,6 +15,7 @@ from beadpack.engine.contact_law import ContactLaw
 from beadpack.engine.hertz import hertz_force
 from beadpack.engine.neighbours import build_pairs
 from beadpack.engine.network import (
+    ContactNetwork,
     backbone_contacts,
     mobilization_histogram,
     mobilized_fraction,
@@ -206,6 +208,51 @@ def test_broken_chain_cascades():
     assert zh[0] == pytest.approx(r["z_star"])
     # at h = 3 % the side lines (1.02 a) count too: 375 lattice pairs minus the 25 that touch the broken line
     assert zh[1] == pytest.approx(2 * 350 / (p.n - (m - 1)))
+
+
+def test_contact_network_of_a_broken_chain_lattice():
+    m = 5
+    p = remove_grain(chain_lattice(m), 0)
+    net = ContactNetwork.of(p)
+    c = p.contacts()
+    assert net.frictional and net.force_tol == 0.0 and net.n == p.n
+    assert np.array_equal(net.rattlers, rattlers(c, p.n, frictional=True))
+    # the backbone: the contacts between two non-rattlers, each counted on both of its grains
+    b = net.backbone
+    assert len(b) == len(backbone_contacts(c, net.rattlers)) and not (net.rattlers[b.i] | net.rattlers[b.j]).any()
+    assert net.counts.sum() == 2 * len(b) and not net.counts[net.rattlers].any()
+    assert net.n_backbone + net.n_rattlers == p.n == net.n_backbone + m - 1
+    assert np.array_equal(net.grain_index[net.grains], np.arange(net.n_backbone))
+    assert np.all(net.grain_index[net.rattlers] == -1)
+    # every grain of an intact chain has 2 contacts: all backbone grains are divalent (x2 = 1 - x0)
+    assert np.array_equal(net.divalent, net.grains)
+    r = analyse(p, network=net)
+    assert r["x2"] == len(net.divalent) / p.n and r["n_rattlers"] == net.n_rattlers
+    # the record is the one analyse builds for itself
+    assert r == analyse(p)
+    # the network is shared by every stage, so it cannot be changed
+    with pytest.raises(ValueError, match="read-only"):
+        net.rattlers[0] = True
+    with pytest.raises(ValueError, match="read-only"):
+        net.backbone.N[0] = 0.0
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        net.frictional = False
+    # it must be this packing's, built with the rule and force threshold asked for
+    with pytest.raises(ParameterError, match="frictional = True"):
+        analyse(p, network=net, frictional=False)
+    with pytest.raises(ParameterError, match="force_tol"):
+        analyse(p, network=net, force_tol=1.0)
+    with pytest.raises(ParameterError, match="grains"):
+        analyse(simple_cubic(), network=net)
+    with pytest.raises(ParameterError, match="not a ContactNetwork"):
+        analyse(p, network=c)
+    with pytest.raises(ParameterError, match="force_tol"):
+        ContactNetwork.of(p, force_tol=-1.0)
+    # a force threshold: the carrying contacts are a subset, the record follows the network's threshold
+    N = hertz_N(DELTA)
+    strong = ContactNetwork.of(p, force_tol=2 * N)
+    assert len(strong.carrying) == 0 < len(strong.contacts) and strong.n_rattlers == p.n
+    assert analyse(p, network=strong) == analyse(p, force_tol=2 * N)
 
 
 def test_frictionless_cascade_strips_a_square_layer():

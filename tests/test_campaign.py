@@ -21,9 +21,20 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from beadpack.core.errors import ParameterError
+from beadpack.elastic.moduli import MODULI_CRITERIA
 from beadpack.study import steps as steps_module
 from beadpack.study.runner import run_campaign
-from beadpack.study.spec import CampaignError, SpecError, load_spec, parse_spec
+from beadpack.study.spec import (
+    PROTOCOL_TARGETS,
+    TRIAXIAL_OPTIONS,
+    CampaignError,
+    SpecError,
+    load_spec,
+    moduli_kwargs,
+    parse_spec,
+    protocol_kwargs,
+)
 from beadpack.study.steps import _execute_step, code_fingerprint
 from beadpack.study.tables import flatten, summary_markdown
 
@@ -39,6 +50,11 @@ def fcc_prepare(series: str, n: int, pressure: float, *, seed: int = 0):
     p = fcc(2, pressure, mu=0.0 if series == "A0" else 0.3)
     p.seed = seed
     return p
+
+
+def no_seed_prepare(series: str, n: int, pressure: float):
+    """A recipe that cannot take the seed: refused when the spec is read."""
+    raise AssertionError("never called")
 
 
 SPEC = """
@@ -91,16 +107,76 @@ BASE = {"n": 32, "samples": 1, "series": ["D"], "pressure": {"levels": [1e5]}}
         ({"samples": 0}, ["samples = 0"]),
         ({"series": ["A", "Q"]}, ["unknown series 'Q'", "A0"]),
         ({"series": []}, ["series"]),
-        ({"pressure": {"levels": [1e5, -3.0]}}, ["pressure.levels[1] = -3.0", "positive"]),
+        ({"pressure": {"levels": [1e5, -3.0]}}, ["pressure.levels[1] = -3.0", "positive", "allowed range"]),
+        ({"pressure": {"levels": ["10 parsecs"]}}, ["pressure.levels[0] = '10 parsecs'", "unknown unit"]),
+        ({"pressure": {"levels": [float("nan")]}}, ["pressure.levels[0] = nan"]),
+        ({"pressure": {"levels": [True]}}, ["pressure.levels[0] = True", "not a pressure"]),
+        ({"pressure": {"preset": "cycle", "start": 1e6, "peak": 1e5}}, ["pressure.peak = 100000 Pa is below", "start"]),
+        ({"pressure": {"preset": "compression", "peak": "100Pa"}}, ["preparation pressure 1000 Pa of series D"]),
+        ({"pressure": {"preset": "cycle", "per_decade": float("inf")}}, ["pressure.per_decade = inf", "[1, 20]"]),
+        ({"n": float("inf")}, ["n = inf", "integer", "allowed range"]),
+        ({"n": float("nan")}, ["n = nan", "integer"]),
+        ({"n": 1e300}, ["n = 1e+300", "allowed range"]),
+        ({"n": 10**400}, ["n = an integer of about 401 digits", "allowed range"]),
+        ({"n": 10**12}, ["n = 1000000000000 would need about", "GiB", "allowed range"]),
+        ({"n": "32"}, ["n = '32' must be an integer"]),
+        ({"samples": 100000000}, ["samples = 100000000", "allowed range [1, 100000]"]),
+        ({"samples": float("-inf")}, ["samples = -inf"]),
+        ({"samples": 30000, "pressure": {"preset": "cycle"}}, ["would have", "steps", "[1, 100000]"]),
+        ({"seeds": 2**40}, ["seeds = 1099511627776", "allowed range"]),
+        ({"seeds": [float("inf")]}, ["seeds[0] = inf"]),
+        ({"name": "a/b"}, ["name = 'a/b'", "slashes"]),
+        ({"output": ""}, ["output = ''"]),
+        ({"output": "x\x00y"}, ["output = 'x\\x00y'"]),
         ({"pressure": {"levels": []}}, ["pressure.levels"]),
         ({"pressure": {"preset": "spiral"}}, ["unknown pressure preset 'spiral'", "cycle"]),
         ({"pressure": {"preset": "cycle", "speed": 2}}, ["unknown key 'speed' in table pressure"]),
         ({"pressure": {"preset": "cycle", "levels": [1e5]}}, ["exactly one of"]),
         ({"seeds": [1, 2]}, ["seeds has 2 entries but samples = 1"]),
         ({"measure": {"moduli": {"colour": 1}}}, ["unknown key 'colour' in table measure.moduli"]),
-        ({"measure": {"moduli": {"slip": "yes"}}}, ["measure.moduli.slip"]),
-        ({"protocol": {"cundall": 1.5}}, ["protocol.cundall = 1.5"]),
+        ({"measure": {"moduli": {"slip": True}}}, ["unknown key 'slip' in table measure.moduli", "model"]),
+        ({"measure": {"moduli": {"model": {"slip": "yes"}}}}, ["measure.moduli.model.slip = 'yes'", "true or false"]),
+        ({"measure": {"moduli": {"model": {"frictionless": True}}}}, ["unknown key 'frictionless'"]),
+        ({"measure": {"moduli": {"model": {"slip_form": "odd"}}}}, ["measure.moduli.model.slip_form = 'odd'", "mu"]),
+        ({"measure": {"moduli": {"solver": {"method": "magic"}}}}, ["measure.moduli.solver.method = 'magic'", "cg"]),
+        ({"measure": {"moduli": {"solver": {"seed": -1}}}}, ["measure.moduli.solver.seed = -1", "allowed range"]),
+        ({"measure": {"moduli": {"eq_tol": "big"}}}, ["unknown key 'eq_tol' in table measure.moduli", "criteria"]),
+        ({"measure": {"moduli": {"criteria": {"force_tol": "big"}}}}, ["measure.moduli.criteria.force_tol = 'big'"]),
+        ({"measure": {"moduli": {"criteria": {"force_tol": 0}}}}, ["force_tol = 0", "allowed range (0, inf)"]),
+        ({"measure": {"moduli": {"criteria": {"stress_tol": 1e-3}}}}, ["unknown key 'stress_tol'", "torque_tol"]),
+        ({"measure": {"moduli": {"strict": 1}}}, ["measure.moduli.strict = 1", "true or false"]),
+        ({"measure": {"moduli": {"frictionless_series": ["A0"]}}}, ["frictionless_series: 'A0' is not one of"]),
+        ({"measure": {"moduli": {"frictionless_series": "A0"}}}, ["frictionless_series = 'A0'", "list"]),
+        ({"measure": {"analyse": "yes"}}, ["measure.analyse = 'yes'", "true or false"]),
+        ({"measure": {"triaxial": {"max_strain": "x"}}}, ["measure.triaxial.max_strain = 'x'", "(0, 0.1]"]),
+        ({"measure": {"triaxial": {"first_strain": 1e-2}}}, ["first_strain = 0.01 must be below", "max_strain"]),
+        ({"measure": {"triaxial": {"n_points": 2.5}}}, ["measure.triaxial.n_points = 2.5", "integer"]),
+        ({"measure": {"triaxial": {"unload_at": [0.5]}}}, ["measure.triaxial.unload_at[0] = 0.5"]),
+        ({"measure": {"triaxial": {"moduli": [1e9, 0.2]}}}, ["unknown key 'moduli' in table measure.triaxial"]),
+        ({"measure": {"triaxial": {"out_dir": "x"}}}, ["unknown key 'out_dir'"]),
+        (
+            {"measure": {"triaxial": {"at": [2e5]}}},
+            ["measure.triaxial.at = 200000 Pa is not one of the pressure levels"],
+        ),
+        ({"protocol": {"cundall": 1.5}}, ["protocol.cundall = 1.5", "[0, 1)"]),
+        ({"protocol": {"inertia": float("inf")}}, ["protocol.inertia = inf", "finite"]),
+        ({"protocol": {"max_steps": float("nan")}}, ["protocol.max_steps = nan", "integer"]),
+        ({"protocol": {"max_steps": 1e300}}, ["protocol.max_steps = 1e+300", "[1, 1000000000]"]),
+        ({"protocol": {"phi0": 0.6}}, ["protocol.phi0 = 0.6", "(0, 0.55)"]),
+        ({"protocol": {"diameter": -1e-3}}, ["protocol.diameter = -0.001"]),
+        ({"protocol": {"material": {"nu": 0.7}}}, ["protocol.material.nu = 0.7", "allowed range"]),
+        ({"protocol": {"material": {"E": "70 parsecs"}}}, ["protocol.material.E = '70 parsecs'", "unit"]),
+        ({"protocol": {"material": {"colour": 1}}}, ["unknown key 'colour' in table protocol.material"]),
+        ({"protocol": {"require_equilibrium": "no"}}, ["protocol.require_equilibrium = 'no'"]),
         ({"protocol": {"prepare": "nosuchmodule_xyz:f"}}, ["protocol.prepare", "cannot be imported"]),
+        ({"protocol": {"prepare": ":"}}, ["protocol.prepare = ':'", "'package.module:function'"]),
+        ({"protocol": {"prepare": 5}}, ["protocol.prepare = 5", "'package.module:function'"]),
+        ({"protocol": {"prepare": "math:pi"}}, ["protocol.prepare = 'math:pi' is not callable"]),
+        (
+            {"protocol": {"prepare": "test_campaign:fcc_prepare", "inertia": 1e-3}},
+            ["protocol.inertia = 0.001 cannot be applied", "test_campaign:fcc_prepare has no parameter 'inertia'"],
+        ),
+        ({"protocol": {"prepare": "test_campaign:no_seed_prepare"}}, ["cannot be called as f(series, n, pressure"]),
     ],
 )
 def test_spec_errors_are_one_clear_line(change, words):
@@ -108,18 +184,86 @@ def test_spec_errors_are_one_clear_line(change, words):
     with pytest.raises(SpecError) as ei:
         parse_spec(data, source="bad.toml")
     msg = str(ei.value)
-    assert "\n" not in msg and msg.startswith("bad.toml: ")
+    assert len(msg.splitlines()) == 1 and msg.startswith("bad.toml: ")
     for w in words:
         assert w in msg
 
 
+def test_units_and_normalised_values():
+    spec = parse_spec({
+        **BASE, "seeds": 7.0, "pressure": {"levels": ["10kPa", "1 MPa", 2e5], "prep": "1e4 Pa"},
+        "measure": {"moduli": {"model": {"receding": True}, "solver": {"method": "cg", "seed": 3.0},
+                               "criteria": {"force_tol": 2e-3}}},
+        "protocol": {"inertia": 1e-3, "max_steps": 1e4, "material": {"E": "70GPa", "nu": 0.25}},
+    })  # fmt: skip
+    assert spec.levels("D") == [(1e4, "up"), (1e6, "up"), (2e5, "down")] and spec.prep_pressure("D") == 1e4
+    assert spec.seeds == (7,) and isinstance(spec.protocol["max_steps"], int)
+    assert spec.protocol["material"] == {"E": 70e9, "nu": 0.25}
+    mo = spec.measure["moduli"]["options"]
+    assert mo == {"model": {"receding": True}, "solver": {"method": "cg", "seed": 3}, "criteria": {"force_tol": 2e-3},
+                  "strict": False}  # fmt: skip
+    # the options reach moduli() as its options objects, and the protocol keys reach prepare / compress_to
+    kw = moduli_kwargs(mo, frictionless=True)
+    assert kw["model"].frictionless and kw["model"].receding and kw["solver"].method == "cg"
+    assert kw["criteria"].force_tol == 2e-3 and kw["criteria"].torque_tol == MODULI_CRITERIA.torque_tol
+    pk = protocol_kwargs(spec.protocol, "prepare")
+    assert pk["material"].E == 70e9 and pk["inertia"] == 1e-3 and "cundall" not in pk
+    assert protocol_kwargs(spec.protocol, "compress_to") == {"inertia": 1e-3, "max_steps": 10000}
+
+
+def test_spec_keys_are_the_functions_parameters():
+    """Every protocol key is a field of PrepareOptions (or a compress_to parameter), and the triaxial
+    keys are exactly triaxial_test's options: a new option cannot be silently unknown to the spec."""
+    import dataclasses
+    import inspect
+
+    from beadpack.experiments.triaxial import triaxial_test
+    from beadpack.protocols.compression import compress_to
+    from beadpack.protocols.series import PrepareOptions
+
+    fields = {f.name for f in dataclasses.fields(PrepareOptions)}
+    comp = set(inspect.signature(compress_to).parameters)
+    for key, targets in PROTOCOL_TARGETS.items():
+        assert ("prepare" not in targets) or key in fields, key
+        assert ("compress_to" not in targets) or key in comp, key
+    tri = {k for k, p in inspect.signature(triaxial_test).parameters.items() if p.kind is p.KEYWORD_ONLY}
+    assert set(TRIAXIAL_OPTIONS) == tri - {"moduli"}
+
+
 def test_missing_file_and_bad_toml(tmp_path):
-    with pytest.raises(SpecError, match="no such spec file"):
+    with pytest.raises(SpecError, match="nope.toml does not exist"):
         load_spec(tmp_path / "nope.toml")
+    with pytest.raises(SpecError, match="is a folder"):
+        load_spec(tmp_path)
     f = tmp_path / "broken.toml"
-    f.write_text("n = [1,\n")
-    with pytest.raises(SpecError, match="not valid TOML"):
+    for text in ("n = [1,\n", "n = 1\nn = 2\n", "[a]\nb = 1\n[a]\n", "x = " + "[" * 5000 + "]" * 5000):
+        f.write_text(text)
+        with pytest.raises(SpecError, match="not valid TOML") as ei:
+            load_spec(f)
+        assert len(str(ei.value).splitlines()) == 1
+    f.write_bytes(b'n = 32\nname = "caf\xe9"\n')  # Latin-1, not UTF-8
+    with pytest.raises(SpecError, match=r"broken.toml: is not UTF-8 text \(byte 18"):
         load_spec(f)
+
+
+def test_bad_spec_writes_nothing(tmp_path):
+    """A measurement option that used to fail only after the preparation is refused before any write."""
+    out = tmp_path / "out"
+    bad = SPEC.replace("[measure.moduli]", '[measure.moduli]\ncriteria = {{force_tol = "big"}}')
+    with pytest.raises(SpecError, match="measure.moduli.criteria.force_tol = 'big'"):
+        run_campaign(write_spec(tmp_path, out, bad), workers=0, progress=False)
+    assert not out.exists()
+    with pytest.raises(ParameterError, match=r"workers = -1 is outside the allowed range \[0, 4096\]"):
+        run_campaign(write_spec(tmp_path, out), workers=-1, progress=False)
+    with pytest.raises(ParameterError, match="workers = '2' must be an integer"):
+        run_campaign(write_spec(tmp_path, out), workers="2", progress=False)
+    big = SPEC.replace("n = 32", "n = 1000000")  # fits once, not 1000 times (4 TB)
+    with pytest.raises(CampaignError, match=r"n = 1000000 would need .*\(with 1000 local worker"):
+        run_campaign(write_spec(tmp_path, out, big), workers=1000, progress=False)
+    assert not out.exists()
+    (tmp_path / "afile").write_text("x")
+    with pytest.raises(ParameterError, match="is a file; a folder path is needed"):
+        run_campaign(write_spec(tmp_path, tmp_path / "afile"), workers=0, progress=False)
 
 
 def test_cycle_preset_is_half_decades_up_and_back():
@@ -261,6 +405,9 @@ def test_kill_and_resume_recomputes_nothing(reference, tmp_path, monkeypatch):
     log = (out / "campaign.log").read_text()
     for sid in first:
         assert f"SKIP {sid} (done)" in log
+    # the resume line counts what is really done: steps, and pressure levels per series
+    n_levels = sum(sid.endswith("_pressure") for sid in first)
+    assert f"RESUME {k} of {ref['steps']} steps done; A0: {n_levels} of 6 pressure levels (s01 after level" in log
     pd.testing.assert_frame_equal(pd.read_parquet(res["results"]), ref_df)
     # a third run does nothing
     calls.clear()
@@ -356,6 +503,134 @@ def test_sigkill_and_resume_subprocess(reference, tmp_path):
     log = (out / "campaign.log").read_text()
     assert log.count("SKIP ") >= len(done_before)
     pd.testing.assert_frame_equal(pd.read_parquet(out / "results.parquet"), ref_df)
+
+
+def _session_processes(sid: int) -> list[tuple[int, int, str]]:
+    """(pid, ppid, state) of the live (non-zombie) processes of session ``sid``."""
+    found = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            rest = (d / "stat").read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        if int(rest[3]) == sid and rest[0] != "Z":
+            found.append((int(d.name), int(rest[1]), rest[0]))
+    return found
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_parent_kill_leaves_no_worker(reference, tmp_path):
+    """SIGKILL of the campaign's process alone (not its group): the pool workers die with it, write
+    nothing more, and a rerun finishes with the table of an uninterrupted run."""
+    _, ref, ref_df = reference
+    out = tmp_path / "out"
+    spec = write_spec(tmp_path, out)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(HERE), os.environ.get("PYTHONPATH", "")])}
+    cmd = [sys.executable, "-m", "beadpack.cli", "campaign", str(spec), "--workers", "2", "--no-progress"]
+    proc = subprocess.Popen(cmd, env=env, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 240
+        while time.time() < deadline and proc.poll() is None:
+            if (out / "steps").is_dir() and len(list((out / "steps").rglob("*.json"))) >= 4:
+                break
+            time.sleep(0.05)
+        workers = [p for p in _session_processes(proc.pid) if p[1] == proc.pid]
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait(timeout=30)
+    assert len(workers) >= 2, "the pool had not started"
+    after_kill = sorted(str(p.relative_to(out)) for p in (out / "steps").rglob("*.json"))
+    deadline = time.time() + 30
+    while _session_processes(proc.pid) and time.time() < deadline:
+        time.sleep(0.1)
+    assert _session_processes(proc.pid) == []
+    assert sorted(str(p.relative_to(out)) for p in (out / "steps").rglob("*.json")) == after_kill
+    assert len(after_kill) < ref["steps"]
+    r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert f"RESUME {len(after_kill)} of {ref['steps']} steps done" in (out / "campaign.log").read_text()
+    pd.testing.assert_frame_equal(pd.read_parquet(out / "results.parquet"), ref_df)
+
+
+def _copy_campaign(reference, tmp_path) -> tuple[Path, Path]:
+    """A copy of the reference campaign folder and a spec that points to it (a rerun skips every step)."""
+    import shutil
+
+    _, res, _ = reference
+    out = tmp_path / "out"
+    shutil.copytree(res["output"], out)
+    return write_spec(tmp_path, out), out
+
+
+def test_stale_temporaries_are_removed_from_every_folder(reference, tmp_path):
+    spec, out = _copy_campaign(reference, tmp_path)
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    child.wait()  # a writer that died: its pid is free
+    dead, alive = child.pid, os.getpid()
+    places = ["campaign.json", "results.csv", "states/A0/s01/L02.h5", "steps/A0/s02/L01_moduli.json",
+              "triaxial/A0_s01_L01/triaxial.csv"]  # fmt: skip
+    stale = []
+    for rel in places:
+        f = out / f"{rel}.tmp-{dead}-0123abcd"
+        f.parent.mkdir(parents=True, exist_ok=True)
+        f.write_bytes(b"partial")
+        stale.append(f)
+    live = out / f"results.csv.tmp-{alive}-89abcdef"  # a write in progress (this process) is left alone
+    live.write_bytes(b"writing")
+    res = run_campaign(spec, workers=0, progress=False)
+    assert res["ran"] == 0
+    assert not [f for f in stale if f.exists()] and live.exists()
+    assert f"removed {len(stale)} stale temporary file(s)" in (out / "campaign.log").read_text()
+
+
+def test_one_run_at_a_time_per_folder(reference, tmp_path):
+    import fcntl
+
+    spec, out = _copy_campaign(reference, tmp_path)
+    with open(out / "campaign.lock", "a") as f:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with pytest.raises(CampaignError, match="is in use by another run of this campaign"):
+            run_campaign(spec, workers=0, progress=False)
+    assert run_campaign(spec, workers=0, progress=False)["ran"] == 0  # the lock is released with its holder
+
+
+ZSPEC = """
+name = "z"
+output = "{out}"
+n = 60
+samples = 1
+seeds = [1]
+series = ["Z"]
+[pressure]
+levels = ["1kPa"]
+[measure]
+analyse = false
+moduli = false
+[protocol]
+max_steps = 2000
+inertia = INERTIA
+"""
+
+
+def test_protocol_inertia_changes_the_preparation(tmp_path):
+    """protocol.inertia reaches prepare (it used to be dropped): two specs that differ only in it give
+    different preparations, each recording the inertia it was given."""
+    from beadpack.io.hdf5 import load_packing
+
+    preps = {}
+    for inertia in ("1e-4", "1e-2"):
+        out = tmp_path / f"out{inertia}"
+        spec = write_spec(tmp_path, out, ZSPEC.replace("INERTIA", inertia), name=f"z{inertia}.toml")
+        run_campaign(spec, workers=0, progress=False)
+        rec = json.loads((out / "steps" / "Z" / "s01" / "L00_prep.json").read_text())
+        assert rec["options"] == {"inertia": float(inertia), "max_steps": 2000}
+        assert rec["parameters"]["inertia"] == float(inertia) and rec["parameters"]["max_steps"] == 2000
+        lev = json.loads((out / "steps" / "Z" / "s01" / "L01_pressure.json").read_text())
+        assert lev["options"] == {"inertia": float(inertia), "max_steps": 2000}
+        preps[inertia] = load_packing(out / "states" / "Z" / "s01" / "L00_prep.h5")
+    assert not np.array_equal(preps["1e-4"].pos, preps["1e-2"].pos)
 
 
 def test_flatten_rules():

@@ -9,7 +9,7 @@ from beadpack.core.errors import ParameterError
 from beadpack.core.material import GLASS, Material
 from beadpack.engine.contact_law import ContactLaw
 from beadpack.engine.hertz import hertz_force, hertz_stiffness, hertz_stiffness_from_force
-from beadpack.engine.pair_kernel import NCOL, pair_forces
+from beadpack.engine.pair_kernel import NCOL, Grains, PairList, chunk_bounds, contact_params, pair_forces
 
 A = 1e-3  # diameter
 R = 0.5 * A
@@ -30,15 +30,15 @@ class Pair:
         self.tang = np.zeros((1, 3))
         self.hprev = np.zeros(1)
         self.out = np.zeros((1, NCOL))
-        self.mu = -1.0 if math.isinf(mu) else mu
-        self.zeta = zeta
+        self.law = contact_params(GLASS, ContactLaw(mu=mu, zeta=zeta))
 
     def step(self, dt=1e-7):
-        pair_forces(
-            self.pos, self.vel, self.omega, self.radius, self.mass, BOX, np.zeros(3),
-            np.array([0], np.int32), np.array([1], np.int32), np.ones(1, np.int8), self.tang, self.hprev, self.out,
-            ET, AT, self.mu, self.zeta, dt, True,
-        )  # fmt: skip
+        inertia = 0.4 * self.mass * self.radius**2
+        grains = Grains(self.pos, self.vel, self.omega, self.radius, self.mass, inertia, np.zeros((2, 3)),
+                        np.zeros((2, 3)))  # fmt: skip
+        pairs = PairList(np.array([0], np.int32), np.array([1], np.int32), np.ones(1, np.int8), self.tang,
+                         self.hprev, chunk_bounds(1, 1), self.pos.copy(), BOX, 0.0)  # fmt: skip
+        pair_forces(grains, pairs, BOX, np.zeros(3), self.law, dt, self.out, True)
         return self.out[0]
 
     @property
@@ -215,3 +215,21 @@ def test_bad_parameters_are_named():
         Material(nu=-1.2)
     with pytest.raises(ParameterError, match="E"):
         Material(E=0)
+
+
+def test_kernel_twins_equal_the_array_definitions():
+    """The jitted scalars of engine.hertz and engine.geometry compute what their numpy definitions do."""
+    from beadpack.engine.geometry import min_image, minimum_image
+    from beadpack.engine.hertz import hertz_force_1, hertz_force_from_stiffness_1, hertz_stiffness_1
+
+    rs = 0.3e-3 * 0.7e-3 / 1e-3
+    for h in np.logspace(-10, -4, 13):
+        k = hertz_stiffness_1(h, rs, ET)
+        assert k == float(hertz_stiffness(h, rs, ET))  # the same operations
+        n = float(hertz_force(h, rs, ET))
+        assert abs(hertz_force_1(h, rs, ET) - n) <= 1e-15 * n
+        assert abs(hertz_force_from_stiffness_1(k, h) - n) <= 1e-15 * n
+    rng = np.random.default_rng(0)
+    L = 3.7e-3
+    for d in rng.uniform(-1.5 * L, 1.5 * L, 2000):
+        assert min_image(d, L) == float(minimum_image(np.array([d]), np.array([L]))[0])

@@ -87,7 +87,7 @@ def test_same_seed_same_result():
 
 def test_blow_up_is_diagnosed():
     p = granular_gas(100, 0.5, seed=2, law=ContactLaw(mu=0.3))
-    sim = Simulation(p, CellControl.fixed(), dt=1e-2, check_every=10)  # absurd step
+    sim = Simulation(p, CellControl.fixed(), dt=1e-2, refresh_every=10)  # absurd step
     with pytest.raises(NumericalBlowUp, match="dt"):
         sim.run(200)
 
@@ -104,3 +104,113 @@ def test_bad_simulation_parameters():
         granular_gas(1)
     with pytest.raises(ParameterError, match="inertia"):
         CellControl.isotropic(1e4, inertia=0.0)
+
+
+@pytest.mark.parametrize(
+    "field,index,value",
+    [("pos", (3, 1), np.nan), ("vel", (7, 2), np.inf), ("L", (1,), np.inf), ("L", (0,), np.nan), ("dt", (), np.nan)],
+)
+def test_non_finite_state_is_refused_before_running(field, index, value):
+    p = granular_gas(50, 0.3, seed=1)
+    sim = Simulation(p.copy(), CellControl.fixed())
+    if field == "dt":
+        p.dt = value
+    else:
+        getattr(p, field)[index] = value
+    where = f"\\[{', '.join(map(str, index))}\\]" if index else ""
+    with pytest.raises(ParameterError, match=f"packing.{field}{where}"):
+        Simulation(p, CellControl.fixed())
+    # and a state spoiled between two runs is refused by run(), before any kernel sees it
+    sim.p.vel[4, 0] = np.nan
+    with pytest.raises(ParameterError, match=r"packing.vel\[4, 0\]"):
+        sim.run(10)
+
+
+def test_integrator_state_is_one_named_field_and_restarts_exactly(tmp_path):
+    from beadpack.engine.dynamics import IntegratorState
+
+    ctl = CellControl.isotropic(1e4, inertia=1e-2)
+    p = granular_gas(200, 0.5, seed=8, law=ContactLaw(mu=0.3))
+    sim = Simulation(p, ctl, cundall=0.2)
+    sim.run(450)
+    assert IntegratorState.from_dict(p.integrator) == sim.integrator
+    assert sim.integrator.control == ctl.to_dict()
+    assert "_cell_control" not in p.meta and p.cell_gain is None
+    # a state saved before IntegratorState existed: the legacy fields are read once, then dropped
+    legacy = p.copy()
+    g = sim.integrator
+    legacy.integrator = None
+    legacy.cell_gain = np.array([*g.cell_mass, *g.cell_omega, g.rate_cap])
+    legacy.meta["_cell_control"] = repr(sorted(ctl.to_dict().items()))
+    again = p.copy()
+    s1, s2 = Simulation(legacy, ctl, cundall=0.2), Simulation(again, ctl, cundall=0.2)
+    assert s1.integrator == s2.integrator == g
+    assert legacy.cell_gain is None and "_cell_control" not in legacy.meta
+    s1.run(300)
+    s2.run(300)
+    np.testing.assert_array_equal(legacy.pos, again.pos)
+    # another control computes its own parameters
+    s3 = Simulation(p.copy(), CellControl.isotropic(2e4, inertia=1e-2), cundall=0.2)
+    assert s3.integrator.control != g.control
+
+
+def test_callbacks_receive_the_simulation():
+    p = granular_gas(100, 0.5, seed=4, law=ContactLaw(mu=0.3))
+    sim = Simulation(p, CellControl.isotropic(1e4, inertia=1e-2), cundall=0.5, refresh_every=50)
+    seen = []
+    sim.run(230, callback=lambda s: seen.append(s.p.step))
+    assert seen == [50, 100, 150, 200]
+    reports = []
+    sim.relax(600, equilibrium_every=200, callback=lambda s: reports.append(s.last_equilibrium))
+    assert len(reports) == 3 and all(r is not None for r in reports)
+    assert reports[-1] is sim.last_equilibrium
+
+
+def test_md_is_scale_invariant():
+    """Hertz contacts, the time step and the cell control scale with the grain size: a packing of 2 mm grains
+    follows the 1 mm trajectory (in units of the diameter), under the same pressure, to round-off.
+
+    (Measured: equal to the last bit for 1000 steps, 1e-15 a after 1500, 2e-13 a after 3000: round-off then
+    grows as in any chaotic dynamics, which is why two preparations with different diameters end in
+    different, statistically equivalent states; tests/test_lattice.py checks the moduli exactly.)"""
+    small = granular_gas(200, 0.52, seed=6, law=ContactLaw(mu=0.3))
+    big = small.copy()
+    for name in ("pos", "radius", "L"):
+        setattr(big, name, 2.0 * getattr(small, name))  # exact: a power of 2
+    runs = []
+    for p in (small, big):
+        sim = Simulation(p, CellControl.isotropic(5e4, inertia=1e-2), cundall=0.3)
+        sim.run(1500)
+        runs.append((p, sim))
+    (p1, s1), (p2, s2) = runs
+    assert s2.p.dt == pytest.approx(2.0 * s1.p.dt, rel=1e-14)
+    assert len(p1.contacts()) > p1.n  # a loaded network, not a gas
+    np.testing.assert_allclose(p2.pos / p2.diameter, p1.pos / p1.diameter, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(p2.stress(), p1.stress(), rtol=0, atol=1e-10 * np.abs(p1.stress()).max())
+    assert p2.phi == pytest.approx(p1.phi, rel=1e-13)
+
+
+def test_neighbour_grid_of_a_huge_box():
+    """A 1e6 m box of 1 mm grains: the cell grid is capped, the list is the brute-force one."""
+    from beadpack.engine.neighbours import MAX_CELLS_PER_GRAIN, build_pairs, cell_grid
+
+    rng = np.random.default_rng(3)
+    L = np.full(3, 1e6)
+    centres = rng.uniform(0, 1e6, (10, 3))
+    pos = np.mod(np.repeat(centres, 5, axis=0) + rng.normal(0, 1e-3, (50, 3)), L)
+    radius = np.full(50, 0.5e-3)
+    skin = 1e-4
+    grid = cell_grid(L, 2 * 0.5e-3 + skin, 50)
+    assert np.prod(grid) <= MAX_CELLS_PER_GRAIN * 50
+    i, j = build_pairs(pos, radius, L, skin)
+    d = pos[None, :, :] - pos[:, None, :]
+    d -= L * np.rint(d / L)
+    close = np.triu(np.linalg.norm(d, axis=2) < 1e-3 + skin, 1)
+    bi, bj = np.nonzero(close)
+    assert bi.size > 0
+    np.testing.assert_array_equal(i, bi)
+    np.testing.assert_array_equal(j, bj)
+    # a normal state keeps its grid: about one cell per grain
+    p = granular_gas(500, 0.5, seed=1)
+    width = 2 * p.radius.max() + 0.1 * p.diameter
+    np.testing.assert_array_equal(cell_grid(p.L, width, p.n), np.floor(p.L / width).astype(np.int64))

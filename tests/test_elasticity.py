@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import warnings
@@ -12,27 +13,36 @@ import scipy.sparse as sp
 
 from beadpack.core.errors import NotEquilibrated, ParameterError, SingularBackbone
 from beadpack.core.material import GLASS
+from beadpack.elastic import solvers
 from beadpack.elastic.amg import HAVE_PYAMG
 from beadpack.elastic.assembly import assemble
 from beadpack.elastic.corrections import _FullSolve
-from beadpack.elastic.moduli import moduli
+from beadpack.elastic.moduli import MODULI_CRITERIA, moduli
 from beadpack.elastic.nullspace import _mechanism_check, _reduce
+from beadpack.elastic.options import SolverOptions, StiffnessModel
 from beadpack.elastic.solvers import HAVE_CHOLMOD, _make_solver
 from beadpack.elastic.spectrum import spectrum
 from beadpack.elastic.stiffness import _block_diag, _tangent_frame, strain_map
 from beadpack.elastic.tensors import rotate_voigt_stiffness
 from beadpack.engine.contact_law import ContactLaw
-from beadpack.engine.hertz import hertz_force
+from beadpack.engine.equilibrium import EquilibriumCriteria
+from beadpack.engine.hertz import hertz_force, hertz_stiffness
+from beadpack.engine.network import ContactNetwork
 from beadpack.protocols.lattice import _newton_polish, add_tangential_self_stress, fcc, relaxed_random, simple_cubic
 
 SOLVERS = ["cg"] + (["amg"] if HAVE_PYAMG else []) + (["cholmod"] if HAVE_CHOLMOD else [])
+A00 = StiffnessModel(frictionless=True)
+#: relative accuracy of Δ² (not variational) by solver, with a margin of 50–1000 over what the floppy-mode
+#: state gives against CHOLMOD: CHOLMOD round-off (1e-15), CG stops at a 1e-9 residual (Δ² to 1e-9),
+#: AMG-CG at 1e-6 (Δ² to 2e-7)
+SOLVER_ACCURACY = {"cholmod": 1e-12, "cg": 1e-7, "amg": 1e-5}
 
 
 def lattice_stiffnesses(p):
     """K_N, K_T and the centre distance d = a - h actually used in G (eq. 3–4)."""
     a = p.diameter
     h = p.meta["overlap"]
-    KN = p.material.E_tilde * math.sqrt(0.25 * a * h)  # Ẽ √(R* h), R* = a/4
+    KN = float(hertz_stiffness(h, 0.25 * a, p.material.E_tilde))  # Ẽ √(R* h), R* = a/4 (eq. 3)
     return KN, p.material.alpha_T * KN, a - h
 
 
@@ -74,7 +84,7 @@ def test_simple_cubic_moduli(pressure, solver):
     # SC, spacing d: C11 = K_N/d, C12 = 0, C44 = K_T/(2d) (engineering shear); affine, no rotation
     p = simple_cubic(3, pressure)
     KN, KT, d = lattice_stiffnesses(p)
-    r = moduli(p, solver=solver, strict=True)
+    r = moduli(p, solver=SolverOptions(method=solver), strict=True)
     C = r.C
     for a in range(3):
         assert C[a, a] == pytest.approx(KN / d, rel=1e-8)
@@ -83,11 +93,11 @@ def test_simple_cubic_moduli(pressure, solver):
     assert np.abs(off).max() < 1e-10 * C[0, 0]
     e = r.estimates
     # affine lattice: Voigt, spin-Voigt and B all coincide with the exact values
-    assert np.allclose(e["C_voigt"], C, rtol=0, atol=1e-9 * C[0, 0])
-    assert np.allclose(e["C_voigt_spin"], C, rtol=0, atol=1e-9 * C[0, 0])
+    assert np.allclose(e.C_voigt, C, rtol=0, atol=1e-9 * C[0, 0])
+    assert np.allclose(e.C_voigt_spin, C, rtol=0, atol=1e-9 * C[0, 0])
     assert r.B == pytest.approx(KN / (3 * d), rel=1e-8)
     # proportional trial forces are exact here: the Reuss bound is attained
-    assert e["B_reuss"] == pytest.approx(r.B, rel=1e-8)
+    assert e.B_reuss == pytest.approx(r.B, rel=1e-8)
     assert r.Delta2_iso < 1e-16 and r.Delta2_dev < 1e-16
     assert r.n_floppy == 0 and r.n_backbone == p.n
 
@@ -99,7 +109,7 @@ def test_fcc_moduli(pressure, solver):
     # C11 = √2 (K_N + K_T)/d, C12 = (K_N − K_T)/(√2 d), C44 = (K_N + K_T)/(√2 d)
     p = fcc(3, pressure)
     KN, KT, d = lattice_stiffnesses(p)
-    r = moduli(p, solver=solver, strict=True)
+    r = moduli(p, solver=SolverOptions(method=solver), strict=True)
     C = r.C
     s2 = math.sqrt(2.0)
     for a in range(3):
@@ -109,19 +119,19 @@ def test_fcc_moduli(pressure, solver):
     assert np.abs(C[:3, 3:]).max() < 1e-10 * C[0, 0]
     assert r.B == pytest.approx(2 * s2 * KN / (3 * d), rel=1e-8)
     e = r.estimates
-    assert np.allclose(e["C_voigt"], C, rtol=0, atol=1e-9 * C[0, 0])
-    assert np.allclose(e["C_voigt_spin"], C, rtol=0, atol=1e-9 * C[0, 0])
+    assert np.allclose(e.C_voigt, C, rtol=0, atol=1e-9 * C[0, 0])
+    assert np.allclose(e.C_voigt_spin, C, rtol=0, atol=1e-9 * C[0, 0])
     # G_voigt is the Voigt average (C11 − C12 + 3 C44)/5 = √2 (2 K_N + 3 K_T)/(5 d)
-    assert e["G_voigt"] == pytest.approx(s2 * (2 * KN + 3 * KT) / (5 * d), rel=1e-8)
-    assert e["G_voigt_spin"] == pytest.approx(e["G_voigt"], rel=1e-8)
-    assert e["B_reuss"] == pytest.approx(r.B, rel=1e-8)
+    assert e.G_voigt == pytest.approx(s2 * (2 * KN + 3 * KT) / (5 * d), rel=1e-8)
+    assert e.G_voigt_spin == pytest.approx(e.G_voigt, rel=1e-8)
+    assert e.B_reuss == pytest.approx(r.B, rel=1e-8)
 
 
 def test_fcc_frictionless_cauchy():
     # A00: K_T = 0, rotations dropped; central forces on a Bravais lattice obey Cauchy's C12 = C44
     p = fcc(3, 1e6)
     KN, _, d = lattice_stiffnesses(p)
-    r = moduli(p, frictionless=True)
+    r = moduli(p, A00)
     C = r.C
     s2 = math.sqrt(2.0)
     assert C[0, 0] == pytest.approx(s2 * KN / d, rel=1e-8)
@@ -134,7 +144,7 @@ def test_sc_frictionless_is_a_mechanism():
     # frictionless SC: planes slide freely (C44 = 0) -> never a garbage modulus
     for solver in SOLVERS:
         with pytest.raises(SingularBackbone, match="macroscopic mechanism|grains"):
-            moduli(simple_cubic(3, 1e5), frictionless=True, solver=solver)
+            moduli(simple_cubic(3, 1e5), A00, SolverOptions(method=solver))
 
 
 def test_sc_even_lattice_gear_modes():
@@ -144,9 +154,88 @@ def test_sc_even_lattice_gear_modes():
     ref = moduli(simple_cubic(3, 1e5))
     for solver in SOLVERS:
         with pytest.warns(RuntimeWarning, match="mechanism"):
-            m = moduli(simple_cubic(4, 1e5), solver=solver)
+            m = moduli(simple_cubic(4, 1e5), solver=SolverOptions(method=solver))
         np.testing.assert_allclose(m.C, ref.C, rtol=0, atol=1e-8 * np.abs(ref.C).max())
         assert m.n_floppy > 0 == ref.n_floppy
+
+
+# ---------------------------------------------------------------- one network per state, the solver "auto"
+
+
+def _count_network_builds(monkeypatch) -> dict:
+    """Counters on Packing.contacts and on every module-level alias of the rattler function."""
+    import sys
+
+    import beadpack.engine.network as netmod
+    from beadpack.engine.state import Packing
+
+    calls = {"contacts": 0, "rattlers": 0}
+    orig_contacts, orig_rattlers = Packing.contacts, netmod.rattlers
+
+    def contacts(self, *a, **k):
+        calls["contacts"] += 1
+        return orig_contacts(self, *a, **k)
+
+    def rattlers(*a, **k):
+        calls["rattlers"] += 1
+        return orig_rattlers(*a, **k)
+
+    monkeypatch.setattr(Packing, "contacts", contacts)
+    for mod in list(sys.modules.values()):
+        if getattr(mod, "__name__", "").startswith("beadpack"):
+            for name, val in list(vars(mod).items()):
+                if val is orig_rattlers:
+                    monkeypatch.setattr(mod, name, rattlers)
+    return calls
+
+
+def test_one_network_per_moduli_call(rand_t, monkeypatch):
+    # the contacts and the rattlers of the state are found once and passed on to the assembly, the
+    # imbalance, the statistics and the estimates
+    ref = moduli(rand_t, StiffnessModel(receding=True))
+    calls = _count_network_builds(monkeypatch)
+    r = moduli(rand_t, StiffnessModel(receding=True))
+    assert calls == {"contacts": 1, "rattlers": 1}
+    # a network built by the caller is used as given: nothing is recomputed, the numbers are the same
+    net = ContactNetwork.of(rand_t, frictional=True)
+    calls.update(contacts=0, rattlers=0)
+    r2 = moduli(rand_t, StiffnessModel(receding=True), network=net)
+    assert calls == {"contacts": 0, "rattlers": 0}
+    assert np.array_equal(r2.C, ref.C) and np.array_equal(r.C, ref.C)
+    assert r2.to_dict()["B_reuss"] == ref.to_dict()["B_reuss"]
+
+
+@pytest.mark.parametrize(
+    "cholmod,pyamg,big,want",
+    [
+        (True, True, False, "cholmod"),
+        (True, True, True, "amg"),
+        (True, False, False, "cholmod"),
+        (True, False, True, "cholmod"),
+        (False, True, False, "cg"),  # without CHOLMOD, the more accurate CG (1e-9) below AMG_MIN_DOF
+        (False, True, True, "amg"),
+        (False, False, False, "cg"),
+        (False, False, True, "cg"),
+    ],
+)
+def test_auto_solver_choice(monkeypatch, cholmod, pyamg, big, want):
+    monkeypatch.setattr(solvers, "HAVE_CHOLMOD", cholmod)
+    monkeypatch.setattr(solvers, "HAVE_PYAMG", pyamg)
+    ndof = solvers.AMG_MIN_DOF if big else solvers.AMG_MIN_DOF - 1
+    assert solvers.choose_method(ndof) == want
+    # without the rigid-body modes AMG is not possible
+    assert solvers.choose_method(ndof, amg_possible=False) == ("cholmod" if cholmod else "cg")
+
+
+def test_auto_solver_in_moduli(rand0, monkeypatch):
+    assert moduli(rand0).solver == ("cholmod" if HAVE_CHOLMOD else "cg")
+    monkeypatch.setattr(solvers, "HAVE_CHOLMOD", False)  # as if scikit-sparse were not installed
+    assert moduli(rand0).solver == "cg"
+    with pytest.raises(ParameterError, match="scikit-sparse"):
+        moduli(rand0, solver=SolverOptions(method="cholmod"))
+    if HAVE_PYAMG:
+        monkeypatch.setattr(solvers, "AMG_MIN_DOF", 10)
+        assert moduli(rand0).solver == "amg-cg"
 
 
 # ---------------------------------------------------------------- invariants
@@ -166,22 +255,29 @@ def test_null_space_methods_agree(two_contact):
         assert np.abs(sysm.G_u @ v).max() < 1e-12 * p.radius.mean()
         # not a pure spin: the two contacts are not antipodal
         assert np.linalg.norm(sysm.floppy_mode[k, :3]) > 1e-3
-        res = {(ns, s): moduli(p, null_space=ns, solver=s) for ns in ("eliminate", "penalty") for s in SOLVERS}
-    ref = res[("eliminate", SOLVERS[-1])]
+        res = {
+            (ns, s): moduli(p, solver=SolverOptions(method=s, null_space=ns))
+            for ns in ("eliminate", "penalty")
+            for s in SOLVERS
+        }
+    # reference: the most accurate solver present; each pair is held to the tolerance of the less
+    # accurate of the two (C is variational: the same 1e-9 for all; Δ² is not, and AMG-CG stops at
+    # a 1e-6 residual, CG at 1e-9, CHOLMOD at round-off)
+    ref_solver = min(SOLVERS, key=SOLVER_ACCURACY.get)
+    ref = res[("eliminate", ref_solver)]
     assert ref.n_floppy >= 1
-    for (_, s), r in res.items():
-        assert np.allclose(r.C, ref.C, rtol=0, atol=1e-9 * np.abs(ref.C).max())
-        # the fields are projected off the whole null space, so Δ² is method-independent too (to the
-        # solve accuracy: Δ² is not variational, and AMG-CG stops at a 1e-6 residual)
-        tol = 1e-5 if s == "amg" else 1e-7
-        assert r.Delta2_dev == pytest.approx(ref.Delta2_dev, rel=tol)
-        assert r.Delta2_iso == pytest.approx(ref.Delta2_iso, rel=tol)
+    for (ns, s), r in res.items():
+        assert np.allclose(r.C, ref.C, rtol=0, atol=1e-9 * np.abs(ref.C).max()), (ns, s)
+        # the fields are projected off the whole null space, so Δ² is method-independent too
+        tol = max(SOLVER_ACCURACY[s], SOLVER_ACCURACY[ref_solver])
+        assert r.Delta2_dev == pytest.approx(ref.Delta2_dev, rel=tol), (ns, s)
+        assert r.Delta2_iso == pytest.approx(ref.Delta2_iso, rel=tol), (ns, s)
 
 
 @pytest.mark.skipif(not HAVE_CHOLMOD, reason="scikit-sparse not installed")
 def test_cholmod_and_cg_agree(rand_t):
-    a = moduli(rand_t, solver="cholmod")
-    b = moduli(rand_t, solver="cg")
+    a = moduli(rand_t, solver=SolverOptions(method="cholmod"))
+    b = moduli(rand_t, solver=SolverOptions(method="cg"))
     assert a.solver == "cholmod" and b.solver == "cg"
     assert np.allclose(a.C, b.C, rtol=0, atol=1e-8 * np.abs(a.C).max())
     assert a.Delta2_iso == pytest.approx(b.Delta2_iso, rel=1e-6)
@@ -191,13 +287,13 @@ def test_cholmod_and_cg_agree(rand_t):
 @pytest.mark.parametrize("frictionless", [False, True])
 def test_amg_and_cg_agree(rand_t, frictionless):
     # the AMG-preconditioned CG (large packings) against block-Jacobi CG, with and without rotations
-    a = moduli(rand_t, solver="cg", frictionless=frictionless)
-    b = moduli(rand_t, solver="amg", frictionless=frictionless)
-    assert b.solver == "amg-cg" and len(b.extra["solver_info"]["levels"]) >= 2
+    a = moduli(rand_t, StiffnessModel(frictionless=frictionless), SolverOptions(method="cg"))
+    b = moduli(rand_t, StiffnessModel(frictionless=frictionless), SolverOptions(method="amg"))
+    assert b.solver == "amg-cg" and len(b.solver_info["levels"]) >= 2
     assert np.allclose(a.C, b.C, rtol=0, atol=1e-8 * np.abs(a.C).max())
     assert a.Delta2_dev == pytest.approx(b.Delta2_dev, rel=1e-5)
     # far fewer iterations than the one-level preconditioner
-    assert max(b.extra["solver_info"]["iterations"]) < max(a.extra["solver_info"]["iterations"])
+    assert max(b.solver_info["iterations"]) < max(a.solver_info["iterations"])
 
 
 @pytest.mark.skipif(not HAVE_PYAMG, reason="pyamg not installed")
@@ -249,17 +345,17 @@ def test_bounds_on_random_packings(rand0, rand_t):
     # B_reuss ≤ B ≤ B_voigt (eq. 27), G ≤ G_voigt_spin ≤ G_voigt (D8), for the frictional matrix and in A00
     for st in (rand0, rand_t):
         for fl in (False, True):
-            r = moduli(st, frictionless=fl, strict=True)
+            r = moduli(st, StiffnessModel(frictionless=fl), strict=True)
             e = r.estimates
-            assert e["B_reuss"] <= r.B <= e["B_voigt"]
-            assert r.B <= r.per_direction["B_C"] <= e["B_voigt"] * (1 + 1e-12)
-            assert r.G <= e["G_voigt_spin"] * (1 + 1e-12)
-            assert e["G_voigt_spin"] <= e["G_voigt"] * (1 + 1e-12)
+            assert e.B_reuss <= r.B <= e.B_voigt
+            assert r.B <= r.per_direction["B_C"] <= e.B_voigt * (1 + 1e-12)
+            assert r.G <= e.G_voigt_spin * (1 + 1e-12)
+            assert e.G_voigt_spin <= e.G_voigt * (1 + 1e-12)
             # C ≤ C_voigt in the sense of quadratic forms
-            assert np.linalg.eigvalsh(np.array(e["C_voigt"]) - r.C).min() > -1e-9 * r.C[0, 0]
+            assert np.linalg.eigvalsh(e.C_voigt - r.C).min() > -1e-9 * r.C[0, 0]
     # tangential elasticity stiffens the packing; without it G collapses (§V A)
     a0 = moduli(rand0)
-    a00 = moduli(rand0, frictionless=True)
+    a00 = moduli(rand0, A00)
     assert a00.B < a0.B and a00.G < 0.5 * a0.G
 
 
@@ -304,12 +400,54 @@ def test_not_equilibrated_warns_and_strict_raises(rand0):
 
 
 def test_bad_options(rand0):
-    with pytest.raises(ParameterError, match="solver"):
-        moduli(rand0, solver="splu")
-    with pytest.raises(ParameterError, match="null_space"):
-        moduli(rand0, null_space="pinv")
-    with pytest.raises(ParameterError, match="slip_form"):
-        moduli(rand0, slip=True, slip_form="x")
+    # every option is checked when the options object is built: one-line ParameterError naming it
+    with pytest.raises(ParameterError, match=r"SolverOptions.method = 'splu' is not one of"):
+        SolverOptions(method="splu")
+    with pytest.raises(ParameterError, match=r"SolverOptions.null_space = 'pinv'"):
+        SolverOptions(null_space="pinv")
+    with pytest.raises(ParameterError, match=r"SolverOptions.seed = -1 is outside"):
+        SolverOptions(seed=-1)
+    with pytest.raises(ParameterError, match=r"StiffnessModel.slip_form = 'x'"):
+        StiffnessModel(slip=True, slip_form="x")
+    for flag in ("frictionless", "receding", "slip", "sliding", "geometric"):
+        with pytest.raises(ParameterError, match=rf"StiffnessModel.{flag} = 'yes' must be true or false"):
+            StiffnessModel(**{flag: "yes"})
+    with pytest.raises(ParameterError, match="not a SolverOptions"):
+        moduli(rand0, solver="cg")
+    with pytest.raises(ParameterError, match="not a StiffnessModel"):
+        moduli(rand0, {"frictionless": True})
+    with pytest.raises(ParameterError, match="not an EquilibriumCriteria"):
+        moduli(rand0, criteria=1e-3)
+    with pytest.raises(ParameterError, match="strict = 1 must be true or false"):
+        moduli(rand0, strict=1)
+    # a network of the frictional rule cannot serve the A00 model, nor one of another packing
+    with pytest.raises(ParameterError, match="frictional = True.*frictionless"):
+        moduli(rand0, A00, network=ContactNetwork.of(rand0, frictional=True))
+    with pytest.raises(ParameterError, match="grains"):
+        moduli(rand0, network=ContactNetwork.of(fcc(2, 1e5)))
+
+
+def test_options_record_and_criteria(rand0):
+    # the options sub-dict is the model's fields plus the null-space method, nothing else
+    r = moduli(rand0, StiffnessModel(slip=True), SolverOptions(method="cg", null_space="penalty"))
+    assert r.options == {"frictionless": False, "receding": False, "slip": True, "slip_form": "mu",
+                         "sliding": False, "geometric": False, "null_space": "penalty"}  # fmt: skip
+    d = r.to_dict()
+    assert d["options"] == r.options and d["solver"] == "cg" == r.solver
+    # to_dict comes from the dataclass fields: each plain field is a key, per_direction and the
+    # estimates are flattened, the displacement fields are never in it
+    for f in dataclasses.fields(r):
+        if not f.metadata:
+            assert f.name in d, f.name
+    assert set(r.per_direction) <= set(d) and "displacements" not in d and "receding_corrections" not in d
+    assert "C_voigt" not in d and d["B_voigt"] == r.estimates.B_voigt
+    # the default criteria are the former eq_tol = 1e-3, on the same quantities
+    assert MODULI_CRITERIA.force_tol == MODULI_CRITERIA.torque_tol == 1e-3
+    imb = r.imbalance
+    tight = EquilibriumCriteria(force_tol=0.5 * imb["force"], torque_tol=1.0)
+    with pytest.raises(NotEquilibrated, match="tolerances"):
+        moduli(rand0, criteria=tight, strict=True)
+    moduli(rand0, criteria=EquilibriumCriteria(force_tol=2 * imb["force"], torque_tol=1.0), strict=True)
 
 
 # ---------------------------------------------------------------- relaxation check (acceptance 2, frictionless)
@@ -337,10 +475,10 @@ def test_matrix_prediction_matches_relaxation(rand0):
     # A00 moduli vs a nonlinear re-equilibration after a small strain step (central differences).
     # The strain rows carry Δ(Ωσ) (eq. 10), so the measured quantity is Δ(Ω σ)/Ω0.
     eps = 2e-7
-    r1 = moduli(rand0, frictionless=True)
+    r1 = moduli(rand0, A00)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # the fixed-box state is unstable under stress control
-        r2 = moduli(rand0, frictionless=True, geometric=True)
+        r2 = moduli(rand0, StiffnessModel(frictionless=True, geometric=True))
     dev1 = dev2 = 0.0
     for k in range(3):
         e3 = np.zeros(3)
@@ -388,7 +526,7 @@ def _generalized_load(c, radius_i, radius_j, U_i, U_j, eps, KT):
 
 
 def test_geometric_stiffness_finite_differences(rand_t):
-    sysm = assemble(rand_t, geometric=True)
+    sysm = assemble(rand_t, StiffnessModel(geometric=True))
     c = sysm.contacts
     nb = sysm.n_backbone
     rng = np.random.default_rng(4)
@@ -417,7 +555,7 @@ def test_geometric_stiffness_finite_differences(rand_t):
     assert err2 < 1e-5 * np.abs(fd).max()
     assert err1 > 30 * err2  # K⁽²⁾ is what closes the gap
     # the non-symmetric solve (GMRES preconditioned by K⁽¹⁾) gives the dense Schur complement
-    r = moduli(rand_t, geometric=True)
+    r = moduli(rand_t, StiffnessModel(geometric=True))
     red = _reduce(sysm, "eliminate")
     Cd = (sysm.K_ee - red.K_eu @ np.linalg.solve(red.K.toarray(), red.K_ue)) / rand_t.volume
     assert np.allclose(r.C, Cd, rtol=0, atol=1e-9 * np.abs(Cd).max())
@@ -428,18 +566,18 @@ def test_geometric_stiffness_finite_differences(rand_t):
 
 
 def test_receding_and_slip_corrections(rand0, rand_t):
-    lat = moduli(fcc(2, 1e5), receding=True)
+    lat = moduli(fcc(2, 1e5), StiffnessModel(receding=True))
     assert lat.receding_corrections["max_abs"] == 0.0  # T = 0: the A1 block is the E block
-    r = moduli(rand_t, receding=True)
+    r = moduli(rand_t, StiffnessModel(receding=True))
     rc = r.receding_corrections
     assert 0.0 < rc["max_abs"] < 0.01  # App. A: below 1 %
     # A1 only acts on receding contacts: a pure pressure increase recedes few, a decrease many
-    s = moduli(rand_t, slip=True)
+    s = moduli(rand_t, StiffnessModel(slip=True))
     base = moduli(rand_t)
     assert s.G < base.G and s.B <= base.B * (1 + 1e-12)
-    sp_ = moduli(rand_t, slip=True, slip_form="printed")
+    sp_ = moduli(rand_t, StiffnessModel(slip=True, slip_form="printed"))
     assert sp_.G != s.G
-    assert moduli(rand0, slip=True).G == pytest.approx(moduli(rand0).G, rel=1e-12)  # T = 0: no slip
+    assert moduli(rand0, StiffnessModel(slip=True)).G == pytest.approx(moduli(rand0).G, rel=1e-12)  # T = 0: no slip
 
 
 def test_receding_first_order_matches_exact(rand_t):
@@ -468,7 +606,7 @@ def test_receding_first_order_matches_exact(rand_t):
     d_first = sig @ first[fs.nr :]
     assert d_first != 0.0
     assert d_first == pytest.approx(d_exact, rel=0.02)
-    r = moduli(rand_t, receding=True)
+    r = moduli(rand_t, StiffnessModel(receding=True))
     assert r.receding_corrections["isotropic-"] == pytest.approx(d_first / (sig @ U0[fs.nr :]), rel=1e-6)
 
 
@@ -478,7 +616,7 @@ def test_sliding_contacts(rand_t):
     q = rand_t.copy()
     q.law = ContactLaw(mu=float((np.linalg.norm(c.T, axis=1) / c.N).max()), zeta=0.0)
     base = moduli(q)
-    r = moduli(q, sliding=True)
+    r = moduli(q, StiffnessModel(sliding=True))
     assert r.sliding["n_sliding"] >= 1
     assert sum(r.sliding["n_loading"]) >= 1
     # a sliding contact can only soften the response to the loads that make it slide

@@ -13,9 +13,13 @@ from beadpack.elastic.effective_medium import effective_medium
 from beadpack.elastic.estimates import estimates, g_a, reduced_moduli, state_statistics, wave_speeds
 from beadpack.elastic.lrj import lrj
 from beadpack.elastic.moduli import moduli
+from beadpack.elastic.options import StiffnessModel
 from beadpack.elastic.reuss import reuss_average, reuss_isotropic
 from beadpack.elastic.voigt import voigt_average, voigt_isotropic
+from beadpack.engine.network import ContactNetwork
 from beadpack.protocols.lattice import add_tangential_self_stress, fcc, relaxed_random
+from beadpack.structure.forces import reduced_moment, reduced_moment_tilde
+from beadpack.structure.microstructure import analyse
 
 
 @pytest.fixture(scope="module")
@@ -55,13 +59,13 @@ def test_fcc_effective_medium_is_exact_to_order_h():
     r = moduli(p)
     e = r.estimates
     h_a = p.meta["overlap"] / p.diameter
-    assert abs(r.B / e["B_e"] - 1) < 5 * h_a
-    assert abs(e["G_voigt"] / e["G_e"] - 1) < 5 * h_a
+    assert abs(r.B / e.B_e - 1) < 5 * h_a
+    assert abs(e.G_voigt / e.G_e - 1) < 5 * h_a
     # notes §6.1: B = 0.4807 κP, i.e. b_r = 0.4807
     assert r.b_r == pytest.approx(0.4807, rel=1e-3)
     # Z(α) = 1 for equal forces, so the isotropic Voigt/Reuss forms collapse on B^e
-    assert e["B_voigt_iso"] == pytest.approx(e["B_e"], rel=1e-12)
-    assert e["B_reuss_paper"] == pytest.approx(e["B_e"], rel=1e-12)
+    assert e.B_voigt_iso == pytest.approx(e.B_e, rel=1e-12)
+    assert e.B_reuss_paper == pytest.approx(e.B_e, rel=1e-12)
     st = state_statistics(p)
     assert (st.z, st.z_star, st.x0, st.dz2_star, st.Z_1_3) == (12.0, 12.0, 0.0, 0.0, pytest.approx(1.0))
 
@@ -136,7 +140,7 @@ def test_statistics_and_estimates_on_random_state(rand_t):
     assert st.z == pytest.approx(sum(k * x for k, x in enumerate(st.x_k)))
     assert st.z_star == pytest.approx(st.z / (1 - st.x0))
     assert st.Z_1_3 < 1.0 < st.Z_5_3  # Jensen
-    assert st.Z_tilde_5_3 > st.Z_tilde_5_3_paper > st.Z_5_3  # T ≠ 0, factor 1 vs the printed 5/6
+    assert st.Z_tilde_5_3 > st.Z_tilde_5_3_printed > st.Z_5_3  # T ≠ 0, factor 1 vs the printed 5/6
     e = estimates(rand_t)
     # eq. (2) / App. D: <K_N> from z, Φ, P and Z(1/3), to O(h/a) and the polydispersity of distances
     assert e.mean_K_N == pytest.approx(e.mean_K_N_formula, rel=0.03)
@@ -146,8 +150,10 @@ def test_statistics_and_estimates_on_random_state(rand_t):
     # Reuss (exact sum) equals B^e/Z̃(5/3) of the same statistics up to O(h/a), and lies below the printed form
     assert e.B_reuss == pytest.approx(e.B_e / st.Z_tilde_5_3, rel=0.05)
     assert e.B_reuss < e.B_reuss_paper
-    assert e.B_reuss < e.B_voigt_spin <= e.B_voigt
-    assert e.G_voigt_spin <= e.G_voigt
+    assert e.B_reuss < e.B_voigt_spin
+    # a uniform spin does no work in an isotropic strain (r × ω ⟂ ε·r ∥ r): equal in exact arithmetic
+    assert e.B_voigt_spin == pytest.approx(e.B_voigt, rel=1e-12)
+    assert e.G_voigt_spin < e.G_voigt  # strictly here (T ≠ 0): 9e-4 apart
     d = e.to_dict()
     assert np.array(d["C_voigt"]).shape == (6, 6)
 
@@ -156,7 +162,37 @@ def test_estimates_against_exact_moduli(rand_t):
     # the orderings reported in Fig. 4 and Fig. 6 hold on a well-coordinated frictional state
     r = moduli(rand_t)
     e = r.estimates
-    assert e["B_reuss"] <= r.B <= e["B_voigt"]
-    assert r.G < e["G_voigt"]
-    assert abs(e["G_lrj"] / r.G - 1) < abs(e["G_voigt"] / r.G - 1)  # LRJ improves on Voigt for G
+    assert e.B_reuss <= r.B <= e.B_voigt
+    assert r.G < e.G_voigt
+    assert abs(e.G_lrj / r.G - 1) < abs(e.G_voigt / r.G - 1)  # LRJ improves on Voigt for G
     assert r.g_a > 0 and np.isfinite(r.g_a)
+
+
+def test_network_is_shared_and_checked(rand_t):
+    net = ContactNetwork.of(rand_t)
+    assert state_statistics(rand_t, network=net) == state_statistics(rand_t)
+    a, b = estimates(rand_t, network=net), estimates(rand_t)
+    assert a.B_reuss == b.B_reuss and np.array_equal(a.C_voigt_spin, b.C_voigt_spin)
+    # the A00 estimates need the frictionless rattler rule (< 4 contacts)
+    with pytest.raises(ParameterError, match="frictional = True"):
+        estimates(rand_t, StiffnessModel(frictionless=True), network=net)
+    e00 = estimates(rand_t, StiffnessModel(frictionless=True), network=ContactNetwork.of(rand_t, frictional=False))
+    assert e00.G_voigt_spin == e00.G_voigt  # no tangential stiffness: no spin to optimise (a copy)
+
+
+def test_the_two_Z_tilde_are_named_apart(rand_t):
+    # analyse's Zt_5_3 is eq. (18) as printed (factor 5/6); the moduli record's Z_tilde_5_3 the exact
+    # Reuss sum (factor 1): with T = 0 both are Z(5/3)
+    st = state_statistics(rand_t)
+    assert analyse(rand_t)["Zt_5_3"] == pytest.approx(st.Z_tilde_5_3_printed, rel=1e-12)
+    d = moduli(rand_t).to_dict()
+    assert d["Z_tilde_5_3"] == pytest.approx(st.Z_tilde_5_3, rel=1e-12)
+    assert d["B_reuss_paper"] == pytest.approx(d["B_e"] / st.Z_tilde_5_3_printed, rel=1e-12)
+    N = np.array([1.0, 2.0, 3.0])
+    assert reduced_moment_tilde(N, 0 * N, 0.8, form="exact") == pytest.approx(reduced_moment(N, 5 / 3), rel=1e-14)
+    r = 0.3
+    assert reduced_moment_tilde(N, r * N, 0.8, form="exact") == pytest.approx(
+        reduced_moment(N, 5 / 3) * (1 + r * r / 0.8), rel=1e-14
+    )
+    with pytest.raises(ParameterError, match="form"):
+        reduced_moment_tilde(N, N, 0.8, form="paper")

@@ -97,10 +97,10 @@ def test_roundtrip_is_bitwise_exact(tmp_path):
 
 def test_roundtrip_defaults_and_empty_pairs(tmp_path):
     p = Packing(pos=[[0.1, 0.2, 0.3], [0.5, 0.5, 0.5]], radius=[0.01, 0.02], L=[1.0, 1.0, 1.0])
-    p.vel = None
     save_packing(p, tmp_path / "s.h5")
     q = load_packing(tmp_path / "s.h5")
     assert_packings_identical(p, q)
+    assert q.nbr_pos is None and q.cell_gain is None  # "not set yet" stays None
     assert q.pair_i.dtype == np.int32 and q.pair_i.shape == (0,)
     assert q.tangential.shape == (0, 3)
 
@@ -429,7 +429,7 @@ def test_gsd_export_reads_back(tmp_path):
 def test_gsd_missing_dependency_message(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "gsd", None)
     monkeypatch.setitem(sys.modules, "gsd.hoomd", None)
-    with pytest.raises(ImportError, match=r"beadpack\[export\]"):
+    with pytest.raises(ParameterError, match=r"beadpack\[export\]"):
         export_gsd(make_packing(), tmp_path / "x.gsd")
     assert not (tmp_path / "x.gsd").exists()
 

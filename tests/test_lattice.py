@@ -9,6 +9,7 @@ import pytest
 
 from beadpack.core.errors import ParameterError
 from beadpack.core.material import GLASS, Material
+from beadpack.engine.geometry import net_force_torque as grain_sums
 from beadpack.protocols.lattice import add_tangential_self_stress, fcc, lattice_overlap, relaxed_random, simple_cubic
 
 
@@ -19,15 +20,7 @@ def hertz_F(h, a, et):
 
 def net_force_torque(p):
     c = p.contacts()
-    F = np.zeros((p.n, 3))
-    Tq = np.zeros((p.n, 3))
-    d = np.linalg.norm(c.branch, axis=1)
-    lev = 0.5 * d  # equal spheres
-    q = np.cross(c.normal, c.T)
-    np.add.at(F, c.i, -c.force)
-    np.add.at(F, c.j, c.force)
-    np.add.at(Tq, c.i, -lev[:, None] * q)
-    np.add.at(Tq, c.j, -lev[:, None] * q)
+    F, Tq = grain_sums(c, p.n)
     return F, Tq, c
 
 
@@ -114,3 +107,21 @@ def test_tangential_self_stress_keeps_equilibrium(random_state):
     assert np.abs(F).max() < 1e-9 * c.N.mean()
     assert np.abs(Tq).max() < 1e-9 * c.N.mean() * p.radius.mean()
     assert (tn > 0.1 * 0.3 * c.N).mean() > 0.2  # friction mobilised broadly, not in a few contacts
+
+
+@pytest.mark.parametrize("kind", ["sc", "fcc"])
+def test_reduced_moduli_do_not_depend_on_the_diameter(kind):
+    """Hertz contacts are scale invariant: under the same P, grains of 2 mm make the same lattice as grains of
+    1 mm, in units of the diameter, with the same Φ, z, B/P and G/P (the moduli from the stiffness matrix)."""
+    from beadpack.elastic.moduli import moduli
+
+    make = (lambda d: simple_cubic(3, 1e5, diameter=d)) if kind == "sc" else (lambda d: fcc(2, 1e5, diameter=d))
+    small, big = make(1e-3), make(2e-3)
+    assert big.meta["overlap"] / 2e-3 == pytest.approx(small.meta["overlap"] / 1e-3, rel=1e-12)
+    assert big.phi == pytest.approx(small.phi, rel=1e-13)
+    assert len(big.contacts()) == len(small.contacts())
+    assert big.pressure() == pytest.approx(small.pressure(), rel=1e-12)
+    ms, mb = moduli(small), moduli(big)
+    for name in ("B", "G"):
+        assert getattr(mb, name) / big.pressure() == pytest.approx(getattr(ms, name) / small.pressure(), rel=1e-10)
+    assert ms.B / small.pressure() > 10  # a stiff lattice: B ≫ P

@@ -6,12 +6,15 @@ import numpy as np
 import pytest
 
 from beadpack.core.errors import ParameterError, StateFileError
+from beadpack.core.material import Material
+from beadpack.engine.contact_law import ContactLaw
 from beadpack.engine.neighbours import build_pairs
+from beadpack.engine.state import Packing
 from beadpack.io.hdf5 import save_packing
 from beadpack.protocols.compression import half_decade_levels
 from beadpack.protocols.cycle import run_cycle
-from beadpack.protocols.gas import granular_gas
-from beadpack.protocols.series import prepare
+from beadpack.protocols.gas import compress_gas, granular_gas, jam
+from beadpack.protocols.series import PrepareOptions, prepare
 from beadpack.protocols.sliding import release_sliding, unload_sliding
 from beadpack.protocols.vibration import CRecipe, vibrate
 from beadpack.structure.microstructure import analyse
@@ -79,11 +82,16 @@ def test_vibration_keeps_density_and_loses_contacts(a_and_d):
     """C from A (§III): nearly as dense, far less coordinated; compacted undamped, then settled."""
     a, _ = a_and_d
     c = a.copy()
-    reps = vibrate(c, P, CRecipe(), seed=3)
+    n_before = len(c.meta["stages"])
+    rep = vibrate(c, P, CRecipe(), seed=3)
+    stages = c.meta["stages"][n_before:]
     release_sliding(c, P, seed=3)
     ra, rc = analyse(a), analyse(c)
-    assert [r.name for r in reps] == ["vibrate: agitation", "vibrate: recompress", "vibrate: settle"]
-    assert reps[1].equilibrium["criteria"]["force_tol"] == pytest.approx(1e-2) and reps[2].converged
+    assert [s["name"] for s in stages] == ["vibrate: agitation", "vibrate: recompress", "vibrate: settle"]
+    assert stages[1]["equilibrium"]["criteria"]["force_tol"] == pytest.approx(1e-2) and stages[2]["converged"]
+    # one report for the three stages: costs added, outcome of the last
+    assert rep.name == "vibrate" and rep.converged
+    assert rep.steps == sum(s["steps"] for s in stages)
     assert abs(rc["phi"] - ra["phi"]) < 0.01
     assert rc["z"] < ra["z"] - 1.0
     assert rc["n_sliding"] == 0
@@ -151,6 +159,41 @@ def test_cycle_resumes_and_refuses_foreign_folder(a_and_d, tmp_path):
         run_cycle(src, [4e5, 1e5], out)
 
 
+def test_the_gas_scales_with_the_diameter():
+    """The same seed gives the same gas in units of the diameter, with the same velocities: the gas velocity's
+    unit √(P_v/ρ) does not depend on the grain size (a recipe is scale invariant)."""
+    a = granular_gas(300, 0.45, seed=2)
+    b = granular_gas(300, 0.45, seed=2, diameter=2e-3)
+    np.testing.assert_allclose(b.pos / b.diameter, a.pos / a.diameter, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(b.vel, a.vel)
+    assert b.phi == pytest.approx(a.phi, rel=1e-13)
+    glass = granular_gas(300, 0.45, seed=2, material=Material(rho=5000.0))
+    np.testing.assert_allclose(glass.vel, a.vel / math.sqrt(2.0), rtol=1e-14)
+
+
+def test_prepare_takes_material_and_diameter():
+    glassy = Material(E=50e9, nu=0.25, rho=2000.0)
+    p = prepare("A0", 100, P, seed=1, options=PrepareOptions(material=glassy, diameter=2e-3, inertia=2e-4))
+    assert p.material == glassy and np.allclose(p.radius, 1e-3)
+    rec = p.meta["prepare"]
+    assert rec["diameter"] == 2e-3 and rec["material"] == glassy.to_dict() and rec["inertia"] == 2e-4
+    assert all(s["converged"] for s in p.meta["stages"][-1:])
+    s = np.diag(p.stress())
+    assert np.all(np.abs(s - P) / P < 1e-4)
+    # keyword fields of PrepareOptions are the same thing
+    q = prepare("A0", 100, P, seed=1, material=glassy, diameter=2e-3, inertia=2e-4)
+    np.testing.assert_array_equal(q.pos, p.pos)
+
+
+def test_compress_gas_makes_a_packing_and_jam_reports():
+    p = compress_gas(100, P, seed=3, mu=0.3)
+    assert isinstance(p, Packing) and p.meta["stages"][-1]["converged"]
+    g = granular_gas(100, 0.45, seed=3, law=ContactLaw(mu=0.3))
+    rep = jam(g, P)
+    assert rep.converged and rep.steps == sum(s["steps"] for s in g.meta["stages"])
+    np.testing.assert_array_equal(g.pos, p.pos)
+
+
 def test_bad_input():
     with pytest.raises(ParameterError, match="series"):
         prepare("Q", 100)
@@ -160,3 +203,13 @@ def test_bad_input():
         run_cycle("x.h5", [1e4, 0.0], "out")
     with pytest.raises(ParameterError, match="phi"):
         granular_gas(100, 0.7)
+    with pytest.raises(ParameterError, match="diameter"):
+        prepare("A", 100, diameter=-1e-3)
+    with pytest.raises(ParameterError, match="max_steps"):
+        PrepareOptions(max_steps=0)
+    with pytest.raises(ParameterError, match="inertia"):
+        prepare("A", 100, inertia=float("nan"))
+    with pytest.raises(ParameterError, match="colour"):
+        prepare("A", 100, colour="red")
+    with pytest.raises(ParameterError, match="material"):
+        PrepareOptions(material="glass")

@@ -25,8 +25,8 @@ REQUIRED_KEYS = {
 @pytest.fixture(scope="module")
 def state():
     """An A-like state: frictionless assembly (T = 0 everywhere), then μ = 0.3; 1 MPa converges fast."""
-    p, rep = compress_gas(200, 1e6, seed=3, mu=0.0, minimize=False)  # the MD path is the fastest at n = 200
-    assert rep.converged
+    p = compress_gas(200, 1e6, seed=3, mu=0.0, minimize=False)  # the MD path is the fastest at n = 200
+    assert p.meta["stages"][-1]["converged"]
     set_friction(p, 0.3)
     return p
 
@@ -77,8 +77,8 @@ def test_friction_sliding_is_what_softens_a_frictional_assembly():
     """A gas compressed with μ = 0.3 has contacts at the Coulomb limit: they slide at once, so the initial
     slope falls below the stiffness-matrix E* (which has no sliding).  The same state loaded with μ = ∞
     recovers E* exactly: the protocol measures the quasistatic response, the gap is friction."""
-    p, rep = compress_gas(200, 1e6, seed=4, mu=0.3)
-    assert rep.converged
+    p = compress_gas(200, 1e6, seed=4, mu=0.3)
+    assert p.meta["stages"][-1]["converged"]
     soft = triaxial_test(p, max_strain=2e-6, sliding_moduli=False)
     stiff = p.copy()
     set_friction(stiff, math.inf)

@@ -10,7 +10,7 @@ contact network.  pyamg does the setup; the V-cycle here runs all
 right-hand sides at once (one pass over each matrix for every load case), with
 symmetric multicolour Gauss–Seidel smoothing (parallel over the grains of one
 colour), so that it is a symmetric positive
-preconditioner for the block CG of :mod:`beadpack.elasticity`.
+preconditioner for the block CG of :mod:`beadpack.elastic.solvers`.
 """
 
 from __future__ import annotations
@@ -150,7 +150,7 @@ def rigid_body_modes(pos: np.ndarray, radius: np.ndarray, rotations: bool) -> np
     """(nd·n, 6) rigid motions of the grains: translations, then rotations ω about the centroid.
 
     A rotation moves grain i by ω × (r_i − r̄) and turns it by ω; the rotation DOF is
-    R_i Δθ_i (a length), as in :func:`beadpack.elasticity.rigidity_matrix`.  Columns are
+    R_i Δθ_i (a length), as in :func:`beadpack.elastic.stiffness.rigidity_matrix`.  Columns are
     scaled to the mean radius so that all six have comparable norms.
     """
     n = pos.shape[0]

@@ -1,4 +1,11 @@
-"""TODO docstring (elasticity)."""
+"""Assembly of the stiffness matrix K = ᵀG 𝒦 G (eq. 14) on the backbone of a state, split into blocks.
+
+:func:`assemble` takes the backbone of a :class:`~beadpack.engine.network.ContactNetwork`
+(rattlers removed) and returns a :class:`StiffnessSystem`: the grain block K_uu, the grain–strain
+blocks K_ue, K_eu and the strain block K_ee (the load conjugate to the strains is ΩΔσ, eq. 10),
+the factors G and 𝒦, and the floppy modes of the divalent grains (one rigid rotation each about
+the line through its two contact points, App. B), which :mod:`beadpack.elastic.nullspace` removes.
+"""
 
 from __future__ import annotations
 
@@ -7,9 +14,12 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from beadpack.core.errors import ParameterError
 from beadpack.elastic.geometric import _geometric_blocks
-from beadpack.elastic.stiffness import _block_diag, _lever_arms, contact_stiffness_blocks, rigidity_matrix
-from beadpack.engine.network import rattlers
+from beadpack.elastic.options import StiffnessModel
+from beadpack.elastic.stiffness import _block_diag, contact_stiffness_blocks, rigidity_matrix
+from beadpack.engine.geometry import lever_arms
+from beadpack.engine.network import ContactNetwork, network_of
 from beadpack.engine.state import Contacts, Packing
 
 # ---------------------------------------------------------------------------
@@ -59,15 +69,18 @@ class StiffnessSystem:
         return float(self.K_N.mean()) if self.K_N.size else 0.0
 
 
-def _floppy_modes(c: Contacts, grain_index: np.ndarray, n_grains: int):
-    """One floppy mode per 2-contact grain: rigid rotation about the line through its contact points."""
+def _floppy_modes(net: ContactNetwork):
+    """One floppy mode per 2-contact grain: rigid rotation about the line through its contact points.
+
+    Returns the local indices of the divalent grains and the unit modes (f, 6) in their (ũ, R Δθ) DOFs.
+    """
+    c, grain_index = net.backbone, net.grain_index
     gi = grain_index[c.i]
     gj = grain_index[c.j]
-    count = np.bincount(gi, minlength=n_grains) + np.bincount(gj, minlength=n_grains)
-    two = np.flatnonzero(count == 2)
+    two = grain_index[net.divalent]
     if two.size == 0:
         return two, np.zeros((0, 6))
-    d, li, lj = _lever_arms(c)
+    d, li, lj = lever_arms(c)
     # contact points relative to the centre, for each (grain, contact) incidence
     g_all = np.concatenate([gi, gj])
     cp_all = np.concatenate([li[:, None] * c.normal, -lj[:, None] * c.normal])
@@ -86,27 +99,26 @@ def _floppy_modes(c: Contacts, grain_index: np.ndarray, n_grains: int):
 
 
 def assemble(
-    packing: Packing,
-    *,
-    frictionless: bool = False,
-    slip: bool = False,
-    slip_form: str = "mu",
-    geometric: bool = False,
-    rattler_mask: np.ndarray | None = None,
-    contacts: Contacts | None = None,
+    packing: Packing, model: StiffnessModel | None = None, *, network: ContactNetwork | None = None
 ) -> StiffnessSystem:
-    """Assemble K = ᵀG 𝒦 G (eq. 14) on the backbone of ``packing`` (rattlers removed)."""
-    c_all = packing.contacts() if contacts is None else contacts
+    """Assemble K = ᵀG 𝒦 G (eq. 14) on the backbone of ``packing`` (rattlers removed).
+
+    ``model`` (default :class:`StiffnessModel()`): frictionless, slip, slip_form and geometric
+    are used here (receding and sliding act on the solution, in :func:`beadpack.elastic.moduli.moduli`).
+    ``network``: the state's :class:`ContactNetwork` with the rattler rule of the model
+    (``frictional = not model.frictionless``); built here if not given.
+    """
+    model = StiffnessModel() if model is None else model
+    if not isinstance(model, StiffnessModel):
+        raise ParameterError(f"model = {model!r} is not a StiffnessModel")
+    net = network_of(packing, network, frictional=model.frictional)
     n = packing.n
-    ratt = rattlers(c_all, n, frictional=not frictionless) if rattler_mask is None else rattler_mask
-    keep = ~ratt[c_all.i] & ~ratt[c_all.j]
-    c = c_all.subset(keep)
-    backbone = np.flatnonzero(~ratt)
-    gidx = -np.ones(n, np.int64)
-    gidx[backbone] = np.arange(backbone.size)
-    rotations = not frictionless
+    c = net.backbone
+    backbone = net.grains
+    gidx = net.grain_index
+    rotations = not model.frictionless
     G_u, G_e = rigidity_matrix(c, gidx, backbone.size, rotations=rotations)
-    k, KN, KT = contact_stiffness_blocks(c, packing.law.mu, frictionless=frictionless, slip=slip, slip_form=slip_form)
+    k, KN, KT = contact_stiffness_blocks(c, packing.law.mu, model)
     kd = _block_diag(k)
     kG = kd @ G_u
     K_uu = (G_u.T @ kG).tocsr()
@@ -116,7 +128,7 @@ def assemble(
     K_ee = G_e.T @ kGe
     K_ee = 0.5 * (K_ee + K_ee.T)
     if rotations:
-        fg, fm = _floppy_modes(c, gidx, backbone.size)
+        fg, fm = _floppy_modes(net)
     else:
         fg, fm = np.zeros(0, np.int64), np.zeros((0, 6))
     sysm = StiffnessSystem(
@@ -138,7 +150,7 @@ def assemble(
         floppy_grain=fg,
         floppy_mode=fm,
     )
-    if geometric:
+    if model.geometric:
         K2 = _geometric_blocks(c, gidx, backbone.size, rotations, packing.volume)
         nd = sysm.ndof
         sysm.K2 = K2

@@ -1,4 +1,10 @@
-"""TODO docstring (elasticity)."""
+"""Corrections of App. A on the solved system: receding contacts (eqs. A1–A2) and sliding contacts (eq. A4).
+
+Both reuse the grain-block solver through :class:`_FullSolve` (block elimination of the
+grain + strain system): the receding block is a first-order correction per load direction, the
+sliding block a rank-one change per contact at the Coulomb limit, solved exactly
+(Sherman–Morrison–Woodbury) with a per-load-case active set.
+"""
 
 from __future__ import annotations
 

@@ -1,4 +1,10 @@
-"""TODO docstring (estimates)."""
+"""The effective-medium estimates (§IV B, eqs. 23–24) and the mean contact stiffness they rest on (App. D).
+
+Uniform strain on an isotropic packing of equal spheres with coordination z, solid fraction Φ and
+pressure P: B^e, G^e, ν^e (eq. 24 as printed, and the value eq. 22 gives), the frictionless
+variant (α_T = 0, A00), and ⟨K_N⟩ from the Hertz law (eq. 3, :mod:`beadpack.engine.hertz`) at the
+mean force ⟨N⟩ = π a² P/(zΦ), times Z(1/3).
+"""
 
 from __future__ import annotations
 
@@ -6,6 +12,7 @@ import math
 
 from beadpack.core.material import GLASS, Material
 from beadpack.core.validate import check_range
+from beadpack.engine.hertz import hertz_stiffness_from_force
 
 # ---------------------------------------------------------------------------
 # pure functions
@@ -40,15 +47,11 @@ def effective_medium_frictionless(z: float, phi: float, pressure: float, materia
 def mean_normal_stiffness(
     z: float, phi: float, pressure: float, Z_1_3: float, diameter: float, material: Material = GLASS
 ) -> float:
-    """⟨K_N⟩ = (3^(1/3)/2) Ẽ^(2/3) Z(1/3) π^(1/3) a P^(1/3) / (zΦ)^(1/3) (App. D, from eqs. 2–3)."""
+    """⟨K_N⟩ = (3^(1/3)/2) Ẽ^(2/3) Z(1/3) π^(1/3) a P^(1/3) / (zΦ)^(1/3) (App. D, from eqs. 2–3).
+
+    That is Z(1/3) times the Hertz K_N(N) (eq. 3, R* = a/4) at the mean force ⟨N⟩ = π a² P/(zΦ)
+    (P = zΦ⟨N⟩/(π a²) for equal spheres, eq. 1).
+    """
     check_range("z", z, 0.0, math.inf, low_open=True)
-    return (
-        3.0 ** (1.0 / 3.0)
-        / 2.0
-        * material.E_tilde ** (2.0 / 3.0)
-        * Z_1_3
-        * math.pi ** (1.0 / 3.0)
-        * diameter
-        * pressure ** (1.0 / 3.0)
-        / (z * phi) ** (1.0 / 3.0)
-    )
+    mean_N = math.pi * diameter**2 * pressure / (z * phi)
+    return Z_1_3 * float(hertz_stiffness_from_force(mean_N, 0.25 * diameter, material.E_tilde))

@@ -3,25 +3,32 @@
 Two layers:
 
 * pure functions of scalar inputs, for tables and theory curves:
-  :func:`effective_medium` (eqs. 23–24), :func:`voigt_isotropic` (eq. 26),
-  :func:`reuss_isotropic` (eq. 27), :func:`lrj` (App. E, eq. E1), :func:`g_a`
-  (eq. 29), :func:`wave_speeds` (§VI), :func:`reduced_moduli` (eq. 25),
-  :func:`mean_normal_stiffness` (App. D);
-* functions of a :class:`~beadpack.state.Packing`: :func:`state_statistics`
-  (z, z*, x_k, Δz*², z**, Z(α), Z̃(5/3), Φ, P from the contacts) and
+  :func:`~beadpack.elastic.effective_medium.effective_medium` (eqs. 23–24) and
+  :func:`~beadpack.elastic.effective_medium.mean_normal_stiffness` (App. D) in
+  :mod:`beadpack.elastic.effective_medium`, :func:`~beadpack.elastic.voigt.voigt_isotropic`
+  (eq. 26) in :mod:`beadpack.elastic.voigt`, :func:`~beadpack.elastic.reuss.reuss_isotropic`
+  (eq. 27) in :mod:`beadpack.elastic.reuss`, :func:`~beadpack.elastic.lrj.lrj` (App. E,
+  eq. E1) in :mod:`beadpack.elastic.lrj`; here :func:`g_a` (eq. 29), :func:`wave_speeds`
+  (§VI) and :func:`reduced_moduli` (eq. 25);
+* here, functions of a :class:`~beadpack.engine.state.Packing` and its
+  :class:`~beadpack.engine.network.ContactNetwork`: :func:`state_statistics`
+  (z, z*, x_k, Δz*², z**, Z(α), Z̃(5/3), Φ, P from the backbone contacts) and
   :func:`estimates`, which evaluates every estimate on the actual contacts:
   the affine (Voigt) stiffness tensor and the optimal-uniform-spin one
   (App. D, eqs. D6–D8, D11, generalised to the six strain components) by exact
-  contact sums, and the Reuss lower bound of B from the trial forces
-  Δf = (ΔP/P) f (eq. D14).
+  contact sums (:mod:`beadpack.elastic.voigt`), and the Reuss lower bound of B
+  from the trial forces Δf = (ΔP/P) f (eq. D14, :mod:`beadpack.elastic.reuss`).
 
-Reuss bound and eq. (18).  With the symmetric contact stiffness (6) the
+Reuss bound and the two Z̃(5/3).  With the symmetric contact stiffness (6) the
 complementary energy of the trial forces is ``½ (ΔP/P)² Σ (N²/K_N + T²/K_T)``,
 which gives ``B_reuss = Ω P² / Σ (N²/K_N + T²/K_T) = B^e / Z̃`` with
-``Z̃ = ⟨N^(5/3) (1 + r²/α_T)⟩/⟨N⟩^(5/3)``, r = |T|/N.  Eq. (18) as printed has
-``5 r²/(6 α_T)`` instead of ``r²/α_T``; that value (``Z_tilde_5_3_paper``,
-``B_reuss_paper``) is slightly larger and not guaranteed to be a bound of the
-matrix we solve, so ``B_reuss`` uses the exact sum.  The two coincide when T = 0.
+``Z̃ = ⟨N^(5/3) (1 + r²/α_T)⟩/⟨N⟩^(5/3)``, r = |T|/N: factor 1, the exact Reuss
+sum (:attr:`StateStatistics.Z_tilde_5_3`, the moduli record's ``Z_tilde_5_3``).
+Eq. (18) as printed has ``5 r²/(6 α_T)`` instead of ``r²/α_T``; that value
+(:attr:`StateStatistics.Z_tilde_5_3_printed`, the ``analyse`` record's ``Zt_5_3``,
+and ``B_reuss_paper``) is slightly smaller, so its B^e/Z̃ is larger and not
+guaranteed to be a bound of the matrix we solve; ``B_reuss`` uses the exact sum.
+The two coincide when T = 0.
 
 Eq. (24).  As printed, ν^e = 6(1−α_T)/(26+9α_T) ≈ 0.032 (ν = 0.3), the value the
 paper quotes; but eq. (22) applied to eq. (23) gives (1−α_T)/(4+α_T) ≈ 0.037.
@@ -31,7 +38,7 @@ paper quotes; but eq. (22) applied to eq. (23) gives (1−α_T)/(4+α_T) ≈ 0.0
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
@@ -40,10 +47,13 @@ from beadpack.core.material import GLASS, Material
 from beadpack.core.validate import check_range
 from beadpack.elastic.effective_medium import effective_medium, effective_medium_frictionless, mean_normal_stiffness
 from beadpack.elastic.lrj import lrj
+from beadpack.elastic.options import StiffnessModel
 from beadpack.elastic.reuss import reuss_bulk
+from beadpack.elastic.stiffness import contact_stiffness_blocks
 from beadpack.elastic.voigt import affine_stiffness, spin_voigt_stiffness, voigt_average
-from beadpack.engine.network import rattlers
-from beadpack.engine.state import Contacts, Packing
+from beadpack.engine.network import ContactNetwork, contact_stress, network_of
+from beadpack.engine.state import Packing
+from beadpack.structure.forces import reduced_moment, reduced_moment_tilde
 
 
 def g_a(G: float, z: float, pressure: float, Z_1_3: float, x0: float, phi: float, material: Material = GLASS) -> float:
@@ -78,9 +88,11 @@ class StateStatistics:
     ``z`` = 2 N_c/n (force-carrying contacts per grain, all grains),
     ``z_star`` = z/(1−x0), ``x_k`` the fraction of grains with k contacts,
     ``dz2_star`` the variance of the contact number of backbone grains (App. E),
-    ``z_2star`` eq. (20), ``Z_1_3``, ``Z_5_3`` eq. (17), ``Z_tilde_5_3`` exact
-    (see module doc), ``Z_tilde_5_3_paper`` eq. (18) as printed,
-    ``mobilisation`` ⟨|T|/(μN)⟩, ``pressure`` tr σ/3 (Pa), ``phi``, ``diameter``.
+    ``z_2star`` eq. (20), ``Z_1_3``, ``Z_5_3`` eq. (17); ``Z_tilde_5_3`` the exact Reuss
+    sum, ⟨N^(5/3)(1 + r²/α_T)⟩/⟨N⟩^(5/3) (factor 1, see module doc);
+    ``Z_tilde_5_3_printed`` eq. (18) as printed, factor 5/6 (the ``analyse`` record's
+    ``Zt_5_3``); ``mobilisation`` ⟨|T|/(μN)⟩, ``pressure`` tr σ/3 of the backbone
+    contacts (Pa), ``phi``, ``diameter``.
     """
 
     n: int
@@ -96,7 +108,7 @@ class StateStatistics:
     Z_1_3: float
     Z_5_3: float
     Z_tilde_5_3: float
-    Z_tilde_5_3_paper: float
+    Z_tilde_5_3_printed: float
     mean_N: float
     mobilisation: float
     pressure: float
@@ -109,25 +121,19 @@ class StateStatistics:
         return asdict(self)
 
 
-def _backbone(packing: Packing, frictional: bool, contacts, rattler_mask):
-    c = packing.contacts() if contacts is None else contacts
-    ratt = rattlers(c, packing.n, frictional=frictional) if rattler_mask is None else rattler_mask
-    keep = ~ratt[c.i] & ~ratt[c.j]
-    return c.subset(keep), ratt
+def state_statistics(packing: Packing, *, network: ContactNetwork | None = None) -> StateStatistics:
+    """Compute z, z*, x_k, Δz*², z**, Z(α), Z̃(5/3), Φ, P of a packing (§III, App. E).
 
-
-def state_statistics(
-    packing: Packing,
-    frictional: bool = True,
-    contacts: Contacts | None = None,
-    rattler_mask: np.ndarray | None = None,
-) -> StateStatistics:
-    """Compute z, z*, x_k, Δz*², z**, Z(α), Z̃(5/3), Φ, P of a packing (§III, App. E)."""
-    c, ratt = _backbone(packing, frictional, contacts, rattler_mask)
+    ``network``: the state's :class:`ContactNetwork` (built with the packing's rattler rule,
+    μ > 0, if not given); its ``frictional`` rule also decides x₂ (0 without friction).
+    """
+    net = network_of(packing, network)
+    frictional = net.frictional
+    c, ratt = net.backbone, net.rattlers
     n = packing.n
-    nb = int((~ratt).sum())
+    nb = net.n_backbone
     nc = len(c)
-    cnt = np.bincount(c.i, minlength=n) + np.bincount(c.j, minlength=n)
+    cnt = net.counts
     kk = cnt[~ratt]
     x_k = (np.bincount(cnt, minlength=1) / n).tolist()
     x0 = float(ratt.mean())
@@ -140,14 +146,14 @@ def state_statistics(
     mu = packing.law.mu
     if nc:
         Nm = float(c.N.mean())
-        Z13 = float(np.mean(c.N ** (1.0 / 3.0)) / Nm ** (1.0 / 3.0))
-        Z53 = float(np.mean(c.N ** (5.0 / 3.0)) / Nm ** (5.0 / 3.0))
+        Z13 = reduced_moment(c.N, 1.0 / 3.0)
+        Z53 = reduced_moment(c.N, 5.0 / 3.0)
         r2 = np.sum(c.T**2, axis=1) / c.N**2
-        Zt = float(np.mean(c.N ** (5.0 / 3.0) * (1.0 + r2 / aT)) / Nm ** (5.0 / 3.0))
-        Ztp = float(np.mean(c.N ** (5.0 / 3.0) * (1.0 + 5.0 * r2 / (6.0 * aT))) / Nm ** (5.0 / 3.0))
+        tn = np.sqrt(np.sum(c.T**2, axis=1))
+        Zt = reduced_moment_tilde(c.N, tn, aT, form="exact")
+        Ztp = reduced_moment_tilde(c.N, tn, aT, form="printed")
         mob = float(np.mean(np.sqrt(r2) / mu)) if (mu > 0 and not math.isinf(mu)) else 0.0
-        sig = np.einsum("ka,kb->ab", c.force, c.branch) / packing.volume
-        P = float(np.trace(sig) / 3.0)
+        P = float(np.trace(contact_stress(c, packing.volume)) / 3.0)
     else:
         Nm = Z13 = Z53 = Zt = Ztp = mob = P = math.nan
     return StateStatistics(
@@ -164,7 +170,7 @@ def state_statistics(
         Z_1_3=Z13,
         Z_5_3=Z53,
         Z_tilde_5_3=Zt,
-        Z_tilde_5_3_paper=Ztp,
+        Z_tilde_5_3_printed=Ztp,
         mean_N=Nm,
         mobilisation=mob,
         pressure=P,
@@ -175,9 +181,19 @@ def state_statistics(
     )
 
 
+#: marks an :class:`Estimates` field that the moduli record (``ModuliResult.to_dict``) leaves out
+NOT_IN_MODULI_RECORD = {"in_moduli_record": False}
+
+
 @dataclass
 class Estimates:
-    """Every estimate of §IV B–C and App. D–E for one state (SI units, Pa)."""
+    """Every estimate of §IV B–C and App. D–E for one state (SI units, Pa); see :func:`estimates`.
+
+    The moduli record (:meth:`beadpack.elastic.moduli.ModuliResult.to_dict`) carries every field
+    except the tensors, the mean stiffnesses, Δz*² and the backbone pressure (metadata
+    :data:`NOT_IN_MODULI_RECORD`; the record's ``pressure`` is that of all contacts).
+    ``Z_tilde_5_3`` is the exact Reuss sum (factor 1; Z(5/3) in A00), not eq. (18) as printed.
+    """
 
     B_e: float
     G_e: float
@@ -195,17 +211,17 @@ class Estimates:
     G_lrj: float
     B_lrj_printed: float
     G_lrj_printed: float
-    C_voigt: np.ndarray
-    C_voigt_spin: np.ndarray
-    mean_K_N: float
-    mean_K_N_formula: float
+    C_voigt: np.ndarray = field(metadata=NOT_IN_MODULI_RECORD)
+    C_voigt_spin: np.ndarray = field(metadata=NOT_IN_MODULI_RECORD)
+    mean_K_N: float = field(metadata=NOT_IN_MODULI_RECORD)
+    mean_K_N_formula: float = field(metadata=NOT_IN_MODULI_RECORD)
     z: float
     z_star: float
-    dz2_star: float
+    dz2_star: float = field(metadata=NOT_IN_MODULI_RECORD)
     x0: float
     Z_1_3: float
     Z_tilde_5_3: float
-    pressure: float
+    pressure: float = field(metadata=NOT_IN_MODULI_RECORD)
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -216,17 +232,14 @@ class Estimates:
 
 def estimates(
     packing: Packing,
+    model: StiffnessModel | None = None,
     *,
-    frictionless: bool = False,
-    slip: bool = False,
-    slip_form: str = "mu",
+    network: ContactNetwork | None = None,
     stats: StateStatistics | None = None,
-    contacts: Contacts | None = None,
-    rattler_mask: np.ndarray | None = None,
 ) -> Estimates:
     """All estimates of the moduli of ``packing`` from its contacts and forces.
 
-    ``B_e``, ``G_e``, ``nu_e``: eqs. (23)–(24) (α_T = 0 when ``frictionless``);
+    ``B_e``, ``G_e``, ``nu_e``: eqs. (23)–(24) (α_T = 0 when ``model.frictionless``);
     ``B_voigt``, ``G_voigt``: Voigt projections of the affine stiffness from exact
     contact sums (rigorous upper bounds of the strain-controlled moduli);
     ``B_voigt_iso``, ``G_voigt_iso``: eq. (26); ``B_voigt_spin``, ``G_voigt_spin``:
@@ -234,16 +247,22 @@ def estimates(
     sums; ``B_reuss_paper``: B^e/Z̃(5/3) with eq. (18) as printed; ``B_lrj``,
     ``G_lrj``: App. E with the backbone z* and Δz*²; ``mean_K_N`` measured and
     ``mean_K_N_formula`` (App. D).  The contact stiffnesses are those of the
-    stiffness matrix (eq. 6, or A3 with ``slip``).
+    stiffness matrix of ``model`` (eq. 6, or A3 with ``slip``; default
+    :class:`StiffnessModel()`).  ``network``: the state's :class:`ContactNetwork`
+    with the model's rattler rule (``frictional = not model.frictionless``), built
+    if not given; ``stats``: its :func:`state_statistics`, computed if not given.
     """
-    from beadpack.elastic.stiffness import contact_stiffness_blocks
-
+    model = StiffnessModel() if model is None else model
+    if not isinstance(model, StiffnessModel):
+        raise ParameterError(f"model = {model!r} is not a StiffnessModel")
     if packing.n < 1:
         raise ParameterError("empty packing")
+    frictionless = model.frictionless
     frictional = not frictionless
-    c, ratt = _backbone(packing, frictional, contacts, rattler_mask)
-    st = stats or state_statistics(packing, frictional, contacts, ratt)
-    _, KN, KT = contact_stiffness_blocks(c, packing.law.mu, frictionless=frictionless, slip=slip, slip_form=slip_form)
+    net = network_of(packing, network, frictional=frictional)
+    c = net.backbone
+    st = stats or state_statistics(packing, network=net)
+    _, KN, KT = contact_stiffness_blocks(c, packing.law.mu, model)
     mat = packing.material
     P = st.pressure
     aT = 0.0 if frictionless else mat.alpha_T
@@ -256,7 +275,7 @@ def estimates(
         Bvi = em["B_e"] * st.Z_1_3
         Gvi = em["G_e"] * st.Z_1_3
         Zt = st.Z_5_3 if frictionless else st.Z_tilde_5_3
-        Ztp = st.Z_5_3 if frictionless else st.Z_tilde_5_3_paper
+        Ztp = st.Z_5_3 if frictionless else st.Z_tilde_5_3_printed
         B_reuss_paper = em["B_e"] / Ztp
         B_lrj, G_lrj = lrj(st.z_star, st.dz2_star, Bvi, aT)
         B_lrj_printed, G_lrj_printed = lrj(st.z_star, st.dz2_star, Bvi, aT, form="printed")

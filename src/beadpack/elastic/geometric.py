@@ -1,11 +1,16 @@
-"""TODO docstring (elasticity)."""
+"""The geometric stiffness K⁽²⁾ of App. B: the load change of the pre-existing contact forces as the contacts turn.
+
+Added to K⁽¹⁾ = ᵀG 𝒦 G with ``StiffnessModel(geometric=True)``; it makes the grain block
+non-symmetric when T ≠ 0 (solved by GMRES, :class:`beadpack.elastic.solvers._GMRESSolver`).
+"""
 
 from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
 
-from beadpack.elastic.stiffness import _cross_matrix, _lever_arms, strain_map
+from beadpack.elastic.stiffness import _cross_matrix, strain_map
+from beadpack.engine.geometry import lever_arms
 from beadpack.engine.state import Contacts
 
 # ---------------------------------------------------------------------------
@@ -35,7 +40,7 @@ def _geometric_blocks(c: Contacts, grain_index, n_grains, rotations, volume):
     m = len(c)
     nd = 6 if rotations else 3
     ndof = nd * n_grains
-    d, li, lj = _lever_arms(c)
+    d, li, lj = lever_arms(c)
     n_ = c.normal
     T = c.T if rotations else np.zeros_like(c.T)
     f = c.N[:, None] * n_ + T

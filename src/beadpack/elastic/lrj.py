@@ -1,4 +1,7 @@
-"""TODO docstring (estimates)."""
+"""The La Ragione–Jenkins estimates of B and G (App. E, eq. E1) from z*, Δz*² and B^Voigt.
+
+Which ξ5 (the ``form`` argument) is discussed in docs/estimates.md.
+"""
 
 from __future__ import annotations
 

@@ -28,19 +28,27 @@ solving (13) with unit stress loads ΩΔσ on the strain rows)::
     Ω C = K_εε - K_εu K_uu⁻¹ K_uε,    S = C⁻¹,
 
 evaluated in the variational ("energy") form, which is accurate to second order
-in the solver error (App. D).  The grain block is factorised once by CHOLMOD
-(scikit-sparse, METIS ordering) when it is importable; above ``AMG_MIN_DOF``
-reduced DOFs (n ≳ 10 000), where the factor's dense periodic separator makes it
-cost ∝ ndof², it is solved by conjugate gradients preconditioned with algebraic
-multigrid on the grains' rigid-body modes (:mod:`beadpack.multigrid`, pyamg).
-Without the extras, a block-Jacobi preconditioned conjugate gradient.
+in the solver error (App. D).  The linear solvers are in :mod:`beadpack.elastic.solvers`
+(``SolverOptions(method=...)``): with ``"auto"``, the grain block is factorised once by
+CHOLMOD (scikit-sparse, METIS ordering) below ``AMG_MIN_DOF`` reduced DOFs
+(n ≲ 10 000) when it is installed, else solved by block-Jacobi preconditioned
+conjugate gradients; above, where the factor's dense periodic separator makes it
+cost ∝ ndof², by conjugate gradients preconditioned with algebraic multigrid on the
+grains' rigid-body modes (:mod:`beadpack.elastic.amg`, pyamg) when installed.
+
+Where things are: the options objects in :mod:`beadpack.elastic.options`, G and 𝒦 in
+:mod:`beadpack.elastic.stiffness`, K in :mod:`beadpack.elastic.assembly`, K⁽²⁾ in
+:mod:`beadpack.elastic.geometric`, the null space in :mod:`beadpack.elastic.nullspace`,
+the App. A corrections in :mod:`beadpack.elastic.corrections`, the per-direction
+readings of C and S in :mod:`beadpack.elastic.tensors`, the estimates in
+:mod:`beadpack.elastic.estimates`.
 
 Null space (§II C, App. B).  Rattlers (fewer than 2 force-carrying contacts, 4
 without friction, found iteratively) are removed.  What remains singular: the 3
 global translations, and one floppy mode per 2-contact grain, the rigid rotation
 about the line through its two contact points (a pure spin when the contacts
 are diametrically opposite); in frictionless (A00) mode all rotations are
-dropped.  Two interchangeable treatments (``null_space=``):
+dropped.  Two interchangeable treatments (``SolverOptions(null_space=...)``):
 
 * ``"eliminate"``: pin the translations of one grain and drop, for each
   2-contact grain, the direction of its floppy mode (orthonormal local basis);
@@ -57,17 +65,19 @@ grains it involves.
 
 from __future__ import annotations
 
+import json
 import math
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, is_dataclass
 
 import numpy as np
 
 from beadpack.core.errors import NotEquilibrated, ParameterError, SingularBackbone
+from beadpack.core.records import to_json
 from beadpack.elastic.assembly import StiffnessSystem, assemble
 from beadpack.elastic.corrections import _receding_corrections, _sliding_moduli
-from beadpack.elastic.estimates import estimates, g_a, reduced_moduli, state_statistics, wave_speeds
+from beadpack.elastic.estimates import Estimates, estimates, g_a, reduced_moduli, state_statistics, wave_speeds
 from beadpack.elastic.nullspace import (
     _collect_unloaded,
     _mechanism_check,
@@ -76,47 +86,49 @@ from beadpack.elastic.nullspace import (
     _reduce,
     _remove_null,
 )
-from beadpack.elastic.solvers import SOLVERS, _GMRESSolver, _make_solver, _Refined
+from beadpack.elastic.options import SolverOptions, StiffnessModel, _check_flag
+from beadpack.elastic.reuss import reuss_average
+from beadpack.elastic.solvers import _GMRESSolver, _make_solver, _Refined
 from beadpack.elastic.stiffness import VOIGT_LABELS
 from beadpack.elastic.tensors import _paper_style, _per_direction
 from beadpack.elastic.voigt import voigt_average
-from beadpack.engine.network import rattlers
-from beadpack.engine.state import Contacts, Packing
+from beadpack.engine.equilibrium import EquilibriumCriteria
+from beadpack.engine.geometry import net_force_torque
+from beadpack.engine.network import ContactNetwork, contact_stress, network_of
+from beadpack.engine.state import Packing
+
+#: the equilibrium criteria the moduli apply by default: criteria 1–2 of EquilibriumCriteria, tolerances
+#: 1e-3, measured relative to the state's own mean contact force (see :func:`moduli`, "Equilibrium")
+MODULI_CRITERIA = EquilibriumCriteria().scaled(10.0)
 
 # ---------------------------------------------------------------------------
 # equilibrium check
 # ---------------------------------------------------------------------------
 
 
-def equilibrium_imbalance(packing: Packing, contacts: Contacts | None = None, rattler_mask=None) -> dict:
-    """Measured imbalance of a state (§II; paper I criteria).
+def equilibrium_imbalance(packing: Packing, *, network: ContactNetwork | None = None) -> dict:
+    """Measured imbalance of a state (§II; paper I criteria 1–2), relative to its own contact forces.
 
-    ``force``: max |net force| on a non-rattler / mean contact force |f|;
-    ``torque``: max |net torque| / (mean radius × mean |f|);
+    ``force``: max |net force| on a non-rattler / mean contact force ⟨|f|⟩;
+    ``torque``: max |net torque| / (mean radius × ⟨|f|⟩);
     ``stress_anisotropy``: max |σ_ab − P δ_ab| / P (information: an anisotropic
-    state may be perfectly equilibrated).
+    state may be perfectly equilibrated); ``mean_force`` ⟨|f|⟩ (N); ``pressure``
+    tr σ/3 of the contact stress (Pa).  Net forces and torques are those of
+    :func:`beadpack.engine.geometry.net_force_torque` on every contact with N > 0;
+    rattlers are those of ``network`` (built with the packing's rule if not given).
     """
-    c = packing.contacts() if contacts is None else contacts
+    net = network_of(packing, network)
+    c = net.contacts
     n = packing.n
-    if rattler_mask is None:
-        rattler_mask = rattlers(c, n, frictional=True)
+    F, Tq = net_force_torque(c, n)
     f = c.force
-    F = np.zeros((n, 3))
-    Tq = np.zeros((n, 3))
-    d = np.linalg.norm(c.branch, axis=1)
-    li = c.r_i * d / (c.r_i + c.r_j)
-    lj = c.r_j * d / (c.r_i + c.r_j)
-    nxT = np.cross(c.normal, c.T)
-    for a in range(3):
-        F[:, a] = np.bincount(c.j, f[:, a], n) - np.bincount(c.i, f[:, a], n)
-        Tq[:, a] = -np.bincount(c.i, li * nxT[:, a], n) - np.bincount(c.j, lj * nxT[:, a], n)
     fmean = float(np.linalg.norm(f, axis=1).mean()) if len(c) else 0.0
-    live = ~rattler_mask
+    live = ~net.rattlers
     out = {"force": 0.0, "torque": 0.0, "stress_anisotropy": 0.0, "mean_force": fmean}
     if fmean > 0 and live.any():
         out["force"] = float(np.linalg.norm(F[live], axis=1).max() / fmean)
         out["torque"] = float(np.linalg.norm(Tq[live], axis=1).max() / (packing.radius.mean() * fmean))
-    s = np.einsum("ka,kb->ab", f, c.branch) / packing.volume
+    s = contact_stress(c, packing.volume)
     P = float(np.trace(s) / 3.0)
     if P > 0:
         out["stress_anisotropy"] = float(np.abs(s - P * np.eye(3)).max() / P)
@@ -128,10 +140,30 @@ def equilibrium_imbalance(packing: Packing, contacts: Contacts | None = None, ra
 # the moduli
 # ---------------------------------------------------------------------------
 
+#: field metadata of :class:`ModuliResult` saying how a field enters :meth:`ModuliResult.to_dict`:
+#: "flatten" (a dict or dataclass whose items become top-level keys), "optional" (left out when
+#: None), "skip" (not in the record); no metadata: the field is a key of its own
+FLATTEN = {"record": "flatten"}
+OPTIONAL = {"record": "optional"}
+SKIP = {"record": "skip"}
+
+
+def _items(v) -> dict:
+    """The items a "flatten" field contributes: a dict's, or a dataclass's fields not marked out of the record."""
+    if is_dataclass(v):
+        return {f.name: getattr(v, f.name) for f in fields(v) if f.metadata.get("in_moduli_record", True)}
+    return dict(v)
+
 
 @dataclass
 class ModuliResult:
-    """Elastic moduli of one state; see :func:`moduli` for every field (``to_dict`` gives the JSON keys)."""
+    """Elastic moduli of one state; see :func:`moduli` for every field.
+
+    :meth:`to_dict` serialises the fields in order: each is a key of its own, except
+    ``per_direction`` and ``estimates`` (flattened into the top level; :class:`Estimates` leaves
+    out its tensors), ``receding_corrections`` and ``sliding`` (only when computed) and
+    ``displacements`` (never: large arrays).
+    """
 
     C: np.ndarray
     S: np.ndarray
@@ -141,8 +173,8 @@ class ModuliResult:
     nu: float
     B_apparent: float
     G_apparent: float
-    per_direction: dict
-    estimates: dict
+    per_direction: dict = field(metadata=FLATTEN)
+    estimates: Estimates = field(metadata=FLATTEN)
     Delta2_iso: float
     Delta2_dev: float
     Delta2_shear: float
@@ -161,78 +193,25 @@ class ModuliResult:
     phi: float
     imbalance: dict
     options: dict
-    receding_corrections: dict | None = None
-    sliding: dict | None = None
-    extra: dict = field(default_factory=dict)
-    displacements: np.ndarray | None = None  # (6, n, 3) ũ per unit Voigt stress, rattlers 0
+    solver_info: dict
+    receding_corrections: dict | None = field(default=None, metadata=OPTIONAL)
+    sliding: dict | None = field(default=None, metadata=OPTIONAL)
+    displacements: np.ndarray | None = field(default=None, metadata=SKIP)  # (6, n, 3) ũ per unit Voigt stress
 
     def to_dict(self) -> dict:
-        """JSON-ready dict with the documented keys (see :func:`moduli`)."""
-        e = self.estimates
-        d = {
-            "B": self.B,
-            "G": self.G,
-            "E": self.E,
-            "nu": self.nu,
-            "C": self.C.tolist(),
-            "S": self.S.tolist(),
-            "B_apparent": self.B_apparent,
-            "G_apparent": self.G_apparent,
-            "B_e": e["B_e"],
-            "G_e": e["G_e"],
-            "nu_e": e["nu_e"],
-            "nu_e_consistent": e["nu_e_consistent"],
-            "B_voigt": e["B_voigt"],
-            "G_voigt": e["G_voigt"],
-            "B_reuss": e["B_reuss"],
-            "B_voigt_spin": e["B_voigt_spin"],
-            "G_voigt_spin": e["G_voigt_spin"],
-            "B_voigt_iso": e["B_voigt_iso"],
-            "G_voigt_iso": e["G_voigt_iso"],
-            "B_reuss_paper": e["B_reuss_paper"],
-            "B_lrj": e["B_lrj"],
-            "G_lrj": e["G_lrj"],
-            "B_lrj_printed": e["B_lrj_printed"],
-            "G_lrj_printed": e["G_lrj_printed"],
-            "g_a": self.g_a,
-            "Delta2_iso": self.Delta2_iso,
-            "Delta2_dev": self.Delta2_dev,
-            "Delta2_shear": self.Delta2_shear,
-            "VP": self.VP,
-            "VS": self.VS,
-            "b_r": self.b_r,
-            "g_r": self.g_r,
-            "n_backbone": self.n_backbone,
-            "n_floppy": self.n_floppy,
-            "n_contacts": self.n_contacts,
-            "solver": self.solver,
-            "seconds": self.seconds,
-            "pressure": self.pressure,
-            "kappa": self.kappa,
-            "phi": self.phi,
-            "z": e["z"],
-            "z_star": e["z_star"],
-            "x0": e["x0"],
-            "Z_1_3": e["Z_1_3"],
-            "Z_tilde_5_3": e["Z_tilde_5_3"],
-            "imbalance": self.imbalance,
-            "options": self.options,
-        }
-        d.update({k: _jsonable(v) for k, v in self.per_direction.items()})
-        if self.receding_corrections is not None:
-            d["receding_corrections"] = self.receding_corrections
-        if self.sliding is not None:
-            d["sliding"] = self.sliding
-        d.update({k: _jsonable(v) for k, v in self.extra.items()})
-        return d
-
-
-def _jsonable(v):
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    if isinstance(v, (np.floating, np.integer)):
-        return v.item()
-    return v
+        """JSON-ready dict with the documented keys (see :func:`moduli`), built from the dataclass fields."""
+        d: dict = {}
+        for f in fields(self):
+            how = f.metadata.get("record")
+            v = getattr(self, f.name)
+            if how == "skip" or (how == "optional" and v is None):
+                continue
+            items = _items(v) if how == "flatten" else {f.name: v}
+            clash = d.keys() & items.keys()
+            if clash:  # pragma: no cover - a programming error
+                raise RuntimeError(f"ModuliResult.to_dict: keys {sorted(clash)} appear twice")
+            d.update(items)
+        return json.loads(to_json(d, name="moduli record"))
 
 
 def _delta2(fields: np.ndarray, eps: np.ndarray, sysm: StiffnessSystem, diameter: float) -> float:
@@ -245,35 +224,50 @@ def _delta2(fields: np.ndarray, eps: np.ndarray, sysm: StiffnessSystem, diameter
 
 def moduli(
     packing: Packing,
+    model: StiffnessModel | None = None,
+    solver: SolverOptions | None = None,
     *,
-    frictionless: bool = False,
-    receding: bool = False,
-    slip: bool = False,
-    slip_form: str = "mu",
-    sliding: bool = False,
-    geometric: bool = False,
+    network: ContactNetwork | None = None,
+    criteria: EquilibriumCriteria | None = None,
     strict: bool = False,
-    solver: str = "auto",
-    null_space: str = "eliminate",
-    eq_tol: float = 1e-3,
     keep_fields: bool = False,
-    seed: int = 0,
 ) -> ModuliResult:
     """Exact elastic moduli of an equilibrated packing from its stiffness matrix (§II C, §IV A).
 
-    Options: ``frictionless`` (A00: K_T = 0, rotations dropped, rattlers < 4
-    contacts), ``receding`` (first-order directional corrections of App. A,
-    eqs. A1–A2, reported as relative changes of the compliance), ``slip`` (K_T' of
-    eq. A3, see :func:`contact_stiffness_blocks` for ``slip_form``), ``sliding``
-    (the loading block K^L of eq. A4 for contacts with |T| ≥ μN (1 − 10⁻⁶), with a
-    per-load-case active set; direction dependent), ``geometric`` (add K⁽²⁾ of
-    App. B, see :func:`_geometric_blocks`), ``strict`` (raise
-    :class:`NotEquilibrated` instead of warning when ``max |net force|`` or
-    ``max |net torque|`` exceed ``eq_tol`` × the mean contact force),
-    ``solver`` (``"auto"``, ``"cholmod"``, ``"cg"``, ``"amg"``; auto takes CHOLMOD
-    below :data:`AMG_MIN_DOF` reduced DOFs and AMG-preconditioned CG above, when
-    the extras are installed, else block-Jacobi CG), ``null_space``
-    (``"eliminate"`` or ``"penalty"``).
+    ``model`` (:class:`StiffnessModel`, the physics; default ``StiffnessModel()``):
+    ``frictionless`` (A00: K_T = 0, rotations dropped, rattlers < 4 contacts), ``receding``
+    (first-order directional corrections of App. A, eqs. A1–A2, reported as relative changes
+    of the compliance), ``slip`` (K_T' of eq. A3, see :func:`contact_stiffness_blocks` for
+    ``slip_form``), ``sliding`` (the loading block K^L of eq. A4 for contacts with
+    |T| ≥ μN (1 − 10⁻⁶), with a per-load-case active set; direction dependent), ``geometric``
+    (add K⁽²⁾ of App. B, see :func:`_geometric_blocks`).
+
+    ``solver`` (:class:`SolverOptions`, the numerics; default ``SolverOptions()``): ``method``
+    (``"auto"``, ``"cholmod"``, ``"cg"``, ``"amg"``; what auto takes is
+    :func:`beadpack.elastic.solvers.choose_method`: CHOLMOD below :data:`AMG_MIN_DOF` reduced
+    DOFs when installed, else block-Jacobi CG; AMG-preconditioned CG above when pyamg is
+    installed), ``null_space`` (``"eliminate"`` or ``"penalty"``), ``seed`` (of the randomised
+    mechanism check).
+
+    ``network``: the state's :class:`~beadpack.engine.network.ContactNetwork`, built with the
+    model's rattler rule (``ContactNetwork.of(packing, frictional=not model.frictionless)``);
+    built here if not given, and passed on to the assembly, the imbalance, the statistics and
+    the estimates, so that the contacts and the rattlers are found once.
+
+    Equilibrium.  ``criteria`` (default :data:`MODULI_CRITERIA` = ``EquilibriumCriteria().scaled(10)``):
+    the state passes when ``imbalance["force"] <= criteria.force_tol`` and
+    ``imbalance["torque"] <= criteria.torque_tol`` (criteria 1–2 of
+    :class:`~beadpack.engine.equilibrium.EquilibriumCriteria`); otherwise a ``RuntimeWarning``,
+    or :class:`NotEquilibrated` with ``strict``.  The moduli measure the net force relative to
+    the state's own mean contact force ⟨|f|⟩ and the torque relative to ⟨R⟩⟨|f|⟩
+    (:func:`equilibrium_imbalance`), where :func:`~beadpack.engine.equilibrium.equilibrium_report`
+    uses a²P and a³P.  The two units really differ: ⟨|f|⟩/(a²P), about π/(zΦ) for equal
+    spheres with |T| ≪ N, depends on the state (0.83 on the golden A state, 1.74 on Z), so no
+    fixed rescaling of the criteria maps one on the other.  The moduli keep their units and the former default
+    ``eq_tol = 1e-3`` (hence the factor 10 on the criteria's 1e-4): the same states pass as
+    before.  ``stress_tol`` and ``kinetic_tol`` do not apply (no stress target; the stiffness
+    matrix does not see velocities).  ``keep_fields``: keep the displacement fields
+    (``ModuliResult.displacements``).
 
     Keys of :meth:`ModuliResult.to_dict` (SI units; moduli in Pa):
 
@@ -297,15 +291,17 @@ def moduli(
       |⟨C44⟩ − ⟨C'⟩|/⟨C44⟩.  ``E_paper``, ``nu_paper``, ``B_paper``, ``G_paper``:
       the paper's reading with diagonal stresses only (cell not sheared).
       ``B_C``, ``G_C``: Voigt projections of C (strain-controlled).
-    * Estimates from the same contacts (see :mod:`beadpack.estimates`): ``B_e``,
+    * Estimates from the same contacts (see :mod:`beadpack.elastic.estimates`): ``B_e``,
       ``G_e``, ``nu_e`` (eqs. 23–24); ``B_voigt``, ``G_voigt`` (affine, exact
       contact sums, upper bounds); ``B_voigt_iso``, ``G_voigt_iso`` = B^e Z(1/3),
       G^e Z(1/3) (eq. 26); ``B_reuss`` (eq. 27 from exact sums, lower bound);
       ``B_reuss_paper`` (eq. 27 with the printed Z̃(5/3) of eq. 18);
       ``B_voigt_spin``, ``G_voigt_spin`` (optimal uniform spin, D7–D8);
       ``B_lrj``, ``G_lrj`` (App. E, eq. E1; ``*_printed``: the formula as printed, see
-      :func:`beadpack.estimates.lrj`); ``g_a`` (eq. 29); ``z``, ``z_star``,
-      ``x0``, ``Z_1_3``, ``Z_tilde_5_3``.
+      :func:`beadpack.elastic.lrj.lrj`); ``g_a`` (eq. 29); ``z``, ``z_star``,
+      ``x0``, ``Z_1_3``; ``Z_tilde_5_3``: the exact Reuss sum ⟨N^(5/3)(1 + r²/α_T)⟩/⟨N⟩^(5/3)
+      (factor 1; Z(5/3) in A00), not eq. (18) as printed (factor 5/6: the ``analyse``
+      record's ``Zt_5_3``).
     * ``Delta2_iso``, ``Delta2_dev`` (eq. 28, ũ in units of a²; deviatoric: mean
       over the three (q,−q,0) stress increments), ``Delta2_shear`` (pure shear stresses).
     * ``VP``, ``VS``: wave speeds (§VI) with ρ = Φρ_s (m/s); ``b_r``, ``g_r`` (eq. 25).
@@ -323,43 +319,44 @@ def moduli(
     """
 
     t0 = time.perf_counter()
+    model = StiffnessModel() if model is None else model
+    solver = SolverOptions() if solver is None else solver
+    criteria = MODULI_CRITERIA if criteria is None else criteria
+    if not isinstance(model, StiffnessModel):
+        raise ParameterError(f"model = {model!r} is not a StiffnessModel")
+    if not isinstance(solver, SolverOptions):
+        raise ParameterError(f"solver = {solver!r} is not a SolverOptions")
+    if not isinstance(criteria, EquilibriumCriteria):
+        raise ParameterError(f"criteria = {criteria!r} is not an EquilibriumCriteria")
+    _check_flag("strict", strict)
+    _check_flag("keep_fields", keep_fields)
     if packing.n < 2:
         raise ParameterError(f"packing has {packing.n} grains; at least 2 are needed")
-    if solver not in SOLVERS:
-        raise ParameterError(f"solver = {solver!r} is not one of {list(SOLVERS)}")
-    c_all = packing.contacts()
-    ratt = rattlers(c_all, packing.n, frictional=not frictionless)
-    imb = equilibrium_imbalance(packing, c_all, ratt)
-    if imb["force"] > eq_tol or imb["torque"] > eq_tol:
+    net = network_of(packing, network, frictional=model.frictional)
+    ratt = net.rattlers
+    imb = equilibrium_imbalance(packing, network=net)
+    if imb["force"] > criteria.force_tol or imb["torque"] > criteria.torque_tol:
         msg = (
             f"state is not equilibrated: max net force {imb['force']:.2e} and max net torque "
-            f"{imb['torque']:.2e} of the mean contact force (tolerance eq_tol = {eq_tol:g}); "
-            f"stress anisotropy {imb['stress_anisotropy']:.2e}"
+            f"{imb['torque']:.2e} of the mean contact force (tolerances {criteria.force_tol:g}, "
+            f"{criteria.torque_tol:g}); stress anisotropy {imb['stress_anisotropy']:.2e}"
         )
         if strict:
             raise NotEquilibrated(msg)
         warnings.warn(msg, RuntimeWarning, stacklevel=2)
     if (~ratt).sum() < 2:
         raise SingularBackbone(f"no backbone: {int((~ratt).sum())} non-rattler grains")
-    sysm = assemble(
-        packing,
-        frictionless=frictionless,
-        slip=slip,
-        slip_form=slip_form,
-        geometric=geometric,
-        rattler_mask=ratt,
-        contacts=c_all,
-    )
-    red = _reduce(sysm, null_space)
+    sysm = assemble(packing, model, network=net)
+    red = _reduce(sysm, solver.null_space)
     kbar = sysm.mean_KN
     if sysm.symmetric:
         rigid = lambda: _near_null(packing, sysm, red)  # noqa: E731 - evaluated only if AMG is chosen
-        slv = _make_solver(red.K, red.groups, solver, near_null=rigid, shift=1e-12 * kbar)
+        slv = _make_solver(red.K, red.groups, solver.method, near_null=rigid, shift=1e-12 * kbar)
         exc = getattr(slv, "failure", None)
         if exc is not None:
             # a null vector: the factor was redone with a tiny shift, so that the randomised solve below
             # exposes the mode (and the grains it moves); if it finds none, name the failing pivot's grain
-            z = np.random.default_rng(seed).standard_normal(red.K.shape[0])
+            z = np.random.default_rng(solver.seed).standard_normal(red.K.shape[0])
             probe: list = []
             _mechanism_check(red.K, slv, slv.solve(red.K @ z), z, sysm, red, kbar, red.K_ue, probe)
             if not probe:
@@ -370,8 +367,10 @@ def moduli(
             # only mechanisms that no load excites: the shifted factor, refined on the range of K
             slv = _Refined(slv, red.K)
     else:
-        slv = _GMRESSolver(red.K, red.groups, solver, red.K_pre, near_null=lambda: _near_null(packing, sysm, red))
-    rng = np.random.default_rng(seed)
+        slv = _GMRESSolver(
+            red.K, red.groups, solver.method, red.K_pre, near_null=lambda: _near_null(packing, sysm, red)
+        )
+    rng = np.random.default_rng(solver.seed)
     z = rng.standard_normal(red.K.shape[0])
     rhs = np.column_stack([red.K_ue, red.K @ z])
     sol = slv.solve(rhs)
@@ -418,7 +417,7 @@ def moduli(
         )
     S = np.linalg.inv(C)
     sliding_info = None
-    if sliding:
+    if model.sliding:
         C, S, sliding_info = _sliding_moduli(sysm, red, slv, X, C_om, packing.law.mu)
     # The paper's moduli (§II C): diagonal stress increments on the rectangular cell,
     # no shear strain (eq. 22 from the averaged E*, ν*).  These are the ones bounded
@@ -429,22 +428,13 @@ def moduli(
     G = float(np.mean([1.0 / (S3_3[a, a] + S3_3[b, b] - 2.0 * S3_3[a, b]) for a, b in ((0, 1), (1, 2), (0, 2))]))
     E = 9.0 * B * G / (3.0 * B + G)
     nu = (3.0 * B - 2.0 * G) / (6.0 * B + 2.0 * G)
-    B6 = 1.0 / float(S[:3, :3].sum())
-    G6 = 15.0 / float(4.0 * np.trace(S[:3, :3]) - 4.0 * (S[0, 1] + S[0, 2] + S[1, 2]) + 3.0 * np.trace(S[3:, 3:]))
+    B6, G6 = reuss_average(S)
     S3 = np.zeros((6, 6))
     S3[:3, :3] = S3_3
     P = imb["pressure"]
     mat = packing.material
-    stats = state_statistics(packing, frictional=not frictionless, contacts=c_all, rattler_mask=ratt)
-    estd = estimates(
-        packing,
-        frictionless=frictionless,
-        slip=slip,
-        slip_form=slip_form,
-        stats=stats,
-        contacts=c_all,
-        rattler_mask=ratt,
-    ).to_dict()
+    stats = state_statistics(packing, network=net)
+    est = estimates(packing, model, network=net, stats=stats)
     # fluctuations (eq. 28): ũ = -X ε for a strain ε; remove the null-space components
     U_full = _remove_null(-(red.Q @ X), sysm)  # (ndof, 6) per unit Voigt strain
     d2 = {}
@@ -468,7 +458,7 @@ def moduli(
     Bc, Gc = voigt_average(C)
     per["B_C"], per["G_C"] = Bc, Gc
     rec = None
-    if receding:
+    if model.receding:
         rec = _receding_corrections(sysm, red, slv, X, C_om, packing)
     fields_out = None
     if keep_fields:
@@ -488,7 +478,7 @@ def moduli(
         B_apparent=B + P / 3.0,
         G_apparent=G - P,
         per_direction=per,
-        estimates=estd,
+        estimates=est,
         Delta2_iso=d2["iso"],
         Delta2_dev=d2["dev"],
         Delta2_shear=d2["shear"],
@@ -506,17 +496,9 @@ def moduli(
         kappa=mat.kappa(P) if P > 0 else math.inf,
         phi=packing.phi,
         imbalance=imb,
-        options={
-            "frictionless": frictionless,
-            "receding": receding,
-            "slip": slip,
-            "slip_form": slip_form,
-            "sliding": sliding,
-            "geometric": geometric,
-            "null_space": null_space,
-        },
+        options={**model.to_dict(), "null_space": solver.null_space},
+        solver_info={k: v for k, v in slv.info.items() if k != "inner"},
         receding_corrections=rec,
         sliding=sliding_info,
-        extra={"solver_info": {k: v for k, v in slv.info.items() if k != "inner"}},
         displacements=fields_out,
     )

@@ -1,4 +1,14 @@
-"""TODO docstring (elasticity)."""
+"""The null space of the grain block (§II C, App. B): its removal, and the detection of any other mechanism.
+
+* :func:`_reduce`: ``"eliminate"`` (pin one grain's translations, drop each floppy mode's
+  direction with an orthonormal local basis) or ``"penalty"`` (springs on a grain and along
+  each floppy mode); both give the same moduli to round-off;
+* :func:`_mechanism_check`, :func:`_collect_unloaded`: a randomised solve (K⁻¹K z must return z)
+  exposes any further null vector; one that no load excites is collected and projected out,
+  one that a load sees raises :class:`~beadpack.core.errors.SingularBackbone` naming its grains;
+* :func:`_remove_null`: projection of displacement fields off the translations and floppy modes
+  (for Δ², eq. 28); :func:`_near_null`: the rigid-body modes, the AMG coarse spaces.
+"""
 
 from __future__ import annotations
 

@@ -1,4 +1,12 @@
-"""TODO docstring (estimates)."""
+"""Reuss-type lower bounds of the bulk modulus (§IV B, eq. 27; App. D, eq. D14).
+
+* :func:`reuss_bulk`: Ω P² / Σ (N²/K_N + |T|²/K_T), the complementary energy of the trial forces
+  Δf = (ΔP/P) f by exact contact sums: a rigorous lower bound of B for the matrix that is solved;
+* :func:`reuss_isotropic`: eq. (27), B^Reuss = B^e / Z̃(5/3) from the statistics (pass the exact
+  Z̃, factor 1, for the bound; eq. (18) as printed has 5/6, see :mod:`beadpack.structure.forces`);
+* :func:`reuss_average`: the isotropic Reuss projection (B, G) of a 6×6 compliance (the moduli
+  of a cell free to shear, ``B_cell6``, ``G_cell6``).
+"""
 
 from __future__ import annotations
 

@@ -1,4 +1,21 @@
-"""TODO docstring (elasticity)."""
+"""Linear solvers for the reduced grain block K of eq. (13), several right-hand sides at once.
+
+* ``"cholmod"``: supernodal Cholesky factor, METIS ordering (scikit-sparse, optional), exact to
+  round-off; a failed factor (a null vector) is redone with a tiny shift and refined (:class:`_Refined`);
+* ``"cg"``: conjugate gradient on all right-hand sides in lockstep, block-Jacobi (per-grain 6×6)
+  preconditioned, relative residual 1e-9;
+* ``"amg"``: the same CG preconditioned by an algebraic-multigrid V-cycle on the grains'
+  rigid-body modes (:mod:`beadpack.elastic.amg`, pyamg, optional), relative residual
+  :data:`AMG_RTOL` = 1e-6;
+* a non-symmetric block (geometric stiffness, App. B): GMRES preconditioned by one of the above
+  on the constitutive block K⁽¹⁾.
+
+``"auto"`` (:func:`choose_method`) takes the most accurate solver that is fast at the size:
+CHOLMOD below :data:`AMG_MIN_DOF` reduced DOFs when it is installed; without CHOLMOD the
+block-Jacobi CG below :data:`AMG_MIN_DOF` (1e-9 against AMG-CG's 1e-6); above it AMG-CG when
+pyamg is installed (the factor's cost grows as ndof², the AMG solve's as ndof), else CHOLMOD, else CG.
+The moduli are evaluated in the variational form, whose error is quadratic in the solve error (App. D).
+"""
 
 from __future__ import annotations
 
@@ -11,6 +28,7 @@ import scipy.sparse.linalg as spla
 
 from beadpack.core.errors import ParameterError
 from beadpack.elastic.amg import HAVE_PYAMG, AMGPreconditioner, _Csr
+from beadpack.elastic.options import SOLVER_METHODS
 
 try:  # optional fast path
     from sksparse.cholmod import CholmodError as _CholmodError
@@ -216,7 +234,7 @@ class _GMRESSolver(_Solver):
         return X[:, 0] if vec else X
 
 
-SOLVERS = ("auto", "cholmod", "cg", "amg")
+SOLVERS = SOLVER_METHODS
 
 
 #: reduced DOFs above which "auto" prefers AMG-preconditioned CG to the Cholesky factor
@@ -229,12 +247,23 @@ AMG_MIN_DOF = 60_000
 AMG_RTOL = 1e-6
 
 
+def choose_method(ndof: int, *, amg_possible: bool = True) -> str:
+    """The solver ``"auto"`` takes for a reduced grain block of ``ndof`` DOFs, given the installed extras.
+
+    Below :data:`AMG_MIN_DOF`: ``"cholmod"`` when scikit-sparse is installed, else ``"cg"``
+    (block-Jacobi CG to 1e-9, more accurate than AMG-CG's 1e-6 and fast enough at that size).
+    From :data:`AMG_MIN_DOF` up: ``"amg"`` when pyamg is installed (and ``amg_possible``: the
+    rigid-body modes are known), else ``"cholmod"`` when installed, else ``"cg"``.
+    """
+    if ndof >= AMG_MIN_DOF and HAVE_PYAMG and amg_possible:
+        return "amg"
+    return "cholmod" if HAVE_CHOLMOD else "cg"
+
+
 def _make_solver(K: sp.csr_matrix, groups: np.ndarray, solver: str, near_null=None, shift: float = 0.0) -> _Solver:
     """``near_null``: a function giving the rigid-body modes, called only when AMG is chosen."""
     if solver == "auto":
-        big = K.shape[0] >= AMG_MIN_DOF and HAVE_PYAMG and near_null is not None
-        solver = "amg" if big else ("cholmod" if HAVE_CHOLMOD else ("amg" if HAVE_PYAMG and near_null is not None
-                                                                    else "cg"))  # fmt: skip
+        solver = choose_method(K.shape[0], amg_possible=near_null is not None)
     if solver == "cholmod":
         if not HAVE_CHOLMOD:
             raise ParameterError("solver = 'cholmod' needs scikit-sparse (pip install 'scikit-sparse<0.5')")

@@ -1,4 +1,8 @@
-"""TODO docstring (elasticity)."""
+"""Vibrational density of states of the backbone stiffness matrix (§V B): dense eigenvalues or kernel polynomials.
+
+The soft modes of poorly coordinated networks show here as an excess of low frequencies; the
+known null modes (3 translations, the floppy rotations of divalent grains) are counted apart.
+"""
 
 from __future__ import annotations
 
@@ -12,6 +16,8 @@ import scipy.sparse.linalg as spla
 from beadpack.core.errors import ParameterError
 from beadpack.core.validate import check_range
 from beadpack.elastic.assembly import assemble
+from beadpack.elastic.options import StiffnessModel
+from beadpack.engine.network import ContactNetwork
 from beadpack.engine.state import Packing
 
 # ---------------------------------------------------------------------------
@@ -44,8 +50,9 @@ class Spectrum:
 
 def spectrum(
     packing: Packing,
+    model: StiffnessModel | None = None,
     *,
-    frictionless: bool = False,
+    network: ContactNetwork | None = None,
     method: str = "auto",
     masses: str = "unit",
     threshold: float = 1e-3,
@@ -60,10 +67,11 @@ def spectrum(
     Kernel polynomial method: Chebyshev moments of the rescaled matrix with
     ``n_vectors`` random ±1 vectors and Jackson damping (Weisse et al., RMP 78,
     275, 2006); D(ω) = 2ω ρ(ω²).  ``masses="physical"`` uses M = diag(m, m, m,
-    I/R², I/R², I/R²) with I = (2/5) m R² instead of unit masses.
+    I/R², I/R², I/R²) with I = (2/5) m R² instead of unit masses.  ``model`` (default
+    ``StiffnessModel()``) and ``network`` are those of :func:`~beadpack.elastic.assembly.assemble`.
     """
     check_range("threshold", threshold, 0.0, math.inf, low_open=True)
-    sysm = assemble(packing, frictionless=frictionless)
+    sysm = assemble(packing, model, network=network)
     K = sysm.K_uu
     nd, nb = sysm.nd, sysm.n_backbone
     kbar = sysm.mean_KN

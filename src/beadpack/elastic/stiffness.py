@@ -1,4 +1,15 @@
-"""TODO docstring (elasticity)."""
+"""The two factors of K = ᵀG 𝒦 G (eq. 14): the rigidity matrix G and the contact stiffnesses 𝒦.
+
+* :func:`rigidity_matrix`: G of eqs. (7)–(9), the relative displacement δu_c of every contact
+  from the grain displacements ũ, rotations R Δθ and the cell strain (Voigt, engineering shears;
+  :func:`strain_map` is its strain block ε·r_c), with the lever arms of
+  :func:`beadpack.engine.geometry.lever_arms`;
+* :func:`contact_stiffness_blocks`: 𝒦_c = K_N nn + K_T (1 − nn) (eq. 6), K_N and K_T from the
+  Hertz–Mindlin law of the contacts (eqs. 3–4, :mod:`beadpack.engine.hertz`), with the variants
+  of a :class:`~beadpack.elastic.options.StiffnessModel` (A00: K_T = 0; eq. A3: slip).
+
+:mod:`beadpack.elastic.assembly` multiplies them.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +19,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from beadpack.core.errors import ParameterError
+from beadpack.elastic.options import StiffnessModel
+from beadpack.engine.geometry import lever_arms
 from beadpack.engine.state import Contacts
 
 VOIGT_LABELS = ("11", "22", "33", "23", "13", "12")
@@ -49,12 +62,6 @@ def _cross_matrix(v: np.ndarray) -> np.ndarray:
     return X
 
 
-def _lever_arms(c: Contacts) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    d = np.linalg.norm(c.branch, axis=1)
-    s = c.r_i + c.r_j
-    return d, c.r_i * d / s, c.r_j * d / s
-
-
 def _tangent_frame(normal: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unit t1 along T (any tangent direction where T = 0) and t2 = n × t1."""
     tn = np.linalg.norm(T, axis=1)
@@ -94,7 +101,7 @@ def rigidity_matrix(
         [np.ones(3 * m), -np.ones(3 * m)],
     )
     if rotations:
-        d, li, lj = _lever_arms(c)
+        d, li, lj = lever_arms(c)
         X = _cross_matrix(c.normal)  # δu ∋ -(l/R) [n]× w
         for p, lev, rad in ((pi, li, c.r_i), (pj, lj, c.r_j)):
             blk = -(lev / rad)[:, None, None] * X
@@ -117,37 +124,37 @@ def rigidity_matrix(
 
 
 def contact_stiffness_blocks(
-    c: Contacts,
-    mu: float,
-    *,
-    frictionless: bool = False,
-    slip: bool = False,
-    slip_form: str = "mu",
+    c: Contacts, mu: float, model: StiffnessModel | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Symmetric contact blocks 𝒦_c (m, 3, 3) in the global frame, and the K_N, K_T used.
 
-    ``K_N nn + K_T (1 - nn)`` (eq. 6).  ``frictionless``: K_T = 0 (A00).
-    ``slip``: the slip-reduced tangential stiffness of eq. (A3) in both tangential
-    directions, as the paper's own check does.  The printed form reads
-    ``K_T (1 - |T|/N)^(1/3)``; dimensionally and physically (Mindlin–Deresiewicz:
-    the stiffness vanishes when |T| reaches μN) the ratio should be ``|T|/(μN)``,
-    so ``slip_form="mu"`` (default) uses ``(1 - |T|/(μN))^(1/3)`` and
-    ``slip_form="printed"`` the printed one.
+    ``K_N nn + K_T (1 - nn)`` (eq. 6), K_N and K_T those of the contacts (Hertz–Mindlin, eqs. 3–4).
+    ``model.frictionless``: K_T = 0 (A00).  ``model.slip``: the slip-reduced tangential stiffness
+    of eq. (A3) in both tangential directions, as the paper's own check does.  The printed form
+    reads ``K_T (1 - |T|/N)^(1/3)``; dimensionally and physically (Mindlin–Deresiewicz: the
+    stiffness vanishes when |T| reaches μN) the ratio should be ``|T|/(μN)``, so
+    ``slip_form="mu"`` (default) uses ``(1 - |T|/(μN))^(1/3)`` and ``slip_form="printed"`` the
+    printed one.
     """
+    model = StiffnessModel() if model is None else model
+    if not isinstance(model, StiffnessModel):
+        raise ParameterError(f"model = {model!r} is not a StiffnessModel")
     KN = np.asarray(c.K_N, float)
-    KT = np.zeros_like(KN) if frictionless else np.asarray(c.K_T, float).copy()
-    if slip and not frictionless:
+    KT = np.zeros_like(KN) if model.frictionless else np.asarray(c.K_T, float).copy()
+    if model.slip and not model.frictionless:
         tn = np.linalg.norm(c.T, axis=1)
-        if slip_form == "mu":
+        if model.slip_form == "mu":
             ratio = np.zeros_like(tn) if (math.isinf(mu) or mu == 0.0) else tn / (mu * c.N)
-        elif slip_form == "printed":
+        else:  # "printed" (StiffnessModel validates the form)
             ratio = tn / c.N
-        else:
-            raise ParameterError(f"slip_form = {slip_form!r} is not one of ['mu', 'printed']")
         KT = KT * np.clip(1.0 - ratio, 0.0, 1.0) ** (1.0 / 3.0)
-    nn = c.normal[:, :, None] * c.normal[:, None, :]
-    k = KN[:, None, None] * nn + KT[:, None, None] * (np.eye(3)[None] - nn)
-    return k, KN, KT
+    return contact_blocks(c.normal, KN, KT), KN, KT
+
+
+def contact_blocks(normal: np.ndarray, K_N: np.ndarray, K_T: np.ndarray) -> np.ndarray:
+    """𝒦_c = K_N nn + K_T (1 − nn) (eq. 6), (m, 3, 3), for given normal and tangential stiffnesses."""
+    nn = normal[:, :, None] * normal[:, None, :]
+    return K_N[:, None, None] * nn + K_T[:, None, None] * (np.eye(3)[None] - nn)
 
 
 def _block_diag(blocks: np.ndarray) -> sp.csr_matrix:

@@ -1,4 +1,7 @@
-"""TODO docstring (elasticity)."""
+"""Voigt-notation tensors: rotation of a 6×6 stiffness, and the per-direction readings of C and S (§II C, eq. D4).
+
+Voigt order 11, 22, 33, 23, 13, 12 with engineering shear strains (C44 = G for an isotropic medium).
+"""
 
 from __future__ import annotations
 

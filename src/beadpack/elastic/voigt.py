@@ -1,4 +1,14 @@
-"""TODO docstring (estimates)."""
+"""Voigt (affine) upper bounds of the moduli (§IV B, eq. 26; App. D, eqs. D6–D8, D11).
+
+* :func:`voigt_isotropic`: B^Voigt = B^e Z(1/3), G^Voigt = G^e Z(1/3) (eq. 26, isotropic, |r| = a);
+* :func:`affine_stiffness`: the affine stiffness tensor (1/Ω) Σ_c Aᵀ 𝒦 A by exact contact sums
+  (all six strains), an upper bound of the strain-controlled C;
+* :func:`spin_voigt_stiffness`: the same with the optimal uniform spin (D6–D8), a tighter bound;
+* :func:`voigt_average`: the isotropic Voigt projection (B, G) of a 6×6 stiffness.
+
+The contact stiffnesses 𝒦 and the strain map A are those of the stiffness matrix
+(:mod:`beadpack.elastic.stiffness`).
+"""
 
 from __future__ import annotations
 
@@ -6,6 +16,7 @@ import numpy as np
 
 from beadpack.core.material import GLASS, Material
 from beadpack.elastic.effective_medium import effective_medium
+from beadpack.elastic.stiffness import _cross_matrix, contact_blocks, strain_map
 from beadpack.engine.state import Contacts
 
 
@@ -28,29 +39,10 @@ def voigt_average(C: np.ndarray) -> tuple[float, float]:
 # ---------------------------------------------------------------------------
 
 
-def _strain_operator(branch: np.ndarray) -> np.ndarray:
-    """(m, 3, 6): affine relative displacement ε·r for a Voigt strain (engineering shears)."""
-    r = branch
-    m = r.shape[0]
-    A = np.zeros((m, 3, 6))
-    for a in range(3):
-        A[:, a, a] = r[:, a]
-    # (23): ε_23 = γ/2 → (ε r)_2 = γ r3/2, (ε r)_3 = γ r2/2, and likewise
-    for col, (p, q) in ((3, (1, 2)), (4, (0, 2)), (5, (0, 1))):
-        A[:, p, col] = 0.5 * r[:, q]
-        A[:, q, col] = 0.5 * r[:, p]
-    return A
-
-
-def _contact_k(c: Contacts, K_N: np.ndarray, K_T: np.ndarray) -> np.ndarray:
-    nn = c.normal[:, :, None] * c.normal[:, None, :]
-    return K_N[:, None, None] * nn + K_T[:, None, None] * (np.eye(3) - nn)
-
-
 def affine_stiffness(c: Contacts, volume: float, K_N: np.ndarray, K_T: np.ndarray) -> np.ndarray:
     """Voigt (affine) stiffness tensor, 6×6: (1/Ω) Σ_c Aᵀ 𝒦 A (App. D, matrix L of eq. D11, all 6 strains)."""
-    A = _strain_operator(c.branch)
-    k = _contact_k(c, K_N, K_T)
+    A = strain_map(c.branch)
+    k = contact_blocks(c.normal, K_N, K_T)
     return np.einsum("mai,mab,mbj->ij", A, k, A) / volume
 
 
@@ -62,16 +54,9 @@ def spin_voigt_stiffness(c: Contacts, volume: float, K_N: np.ndarray, K_T: np.nd
     arms summing to |r|).  N is singular without tangential stiffness; its
     pseudo-inverse is used (then M = 0).
     """
-    A = _strain_operator(c.branch)
-    k = _contact_k(c, K_N, K_T)
-    X = np.zeros((len(c), 3, 3))  # -[r]×
-    r = c.branch
-    X[:, 0, 1] = r[:, 2]
-    X[:, 0, 2] = -r[:, 1]
-    X[:, 1, 0] = -r[:, 2]
-    X[:, 1, 2] = r[:, 0]
-    X[:, 2, 0] = r[:, 1]
-    X[:, 2, 1] = -r[:, 0]
+    A = strain_map(c.branch)
+    k = contact_blocks(c.normal, K_N, K_T)
+    X = -_cross_matrix(c.branch)  # -[r]×: the relative motion −r × ω
     L = np.einsum("mai,mab,mbj->ij", A, k, A)
     M = np.einsum("mai,mab,mbj->ij", A, k, X)
     N = np.einsum("mai,mab,mbj->ij", X, k, X)

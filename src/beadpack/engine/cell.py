@@ -69,6 +69,8 @@ class CellControl:
         for a in range(3):
             if self.modes[a] == "stress":
                 check_range(f"stress[{a}]", self.stress[a], 0.0, math.inf, low_open=True)
+            else:
+                check_range(f"strain_rate[{a}]", self.strain_rate[a])
 
     @classmethod
     def isotropic(cls, pressure: float, inertia: float = 1e-4, **kw) -> CellControl:

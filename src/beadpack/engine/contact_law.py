@@ -1,4 +1,7 @@
-"""TODO docstring (contact)."""
+"""The parameters of the contact law that are not material constants (§II A, App. A): the friction
+coefficient μ and the normal viscous damping ζ (a fraction of critical).  The law itself is in
+:mod:`beadpack.engine.pair_kernel` (its Hertz part in :mod:`beadpack.engine.hertz`).
+"""
 
 from __future__ import annotations
 
@@ -17,8 +20,8 @@ class ContactLaw:
     """Parameters of the contact law that are not material constants.
 
     ``mu`` may be ``0`` (frictionless), finite, or ``math.inf`` (no sliding).
-    ``zeta`` is the normal viscous damping as a fraction of critical.
-    ``tangential`` switches tangential elasticity off entirely (frictionless).
+    ``zeta`` is the normal viscous damping as a fraction of critical.  With ``mu = 0`` there is no
+    tangential force at all.
     """
 
     mu: float = 0.3

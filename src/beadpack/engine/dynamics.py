@@ -7,7 +7,7 @@ velocities, relative to the affine flow of the cell (eq. 8); the grains are
 carried affinely when the cell deforms.
 
 Per step, two race-free parallel kernels.  The pair kernel
-(:func:`beadpack.contact.pair_forces_accumulate`) cuts the pair list into one
+(:func:`beadpack.engine.pair_kernel.pair_forces_accumulate`) cuts the pair list into one
 fixed chunk per thread; each chunk sums its pairs' forces into its own
 per-grain block, so no two threads write the same memory (no atomics).  The
 particle kernel then gathers each grain's force from those blocks, in chunk
@@ -24,175 +24,245 @@ Hertz contact time at the reference overlap ``h_ref = max(h_max, 2 h_P, h_v)``:
 the largest current overlap, twice the overlap a contact takes under the
 target pressure (eq. 2 with zΦ = 3.8), or the peak overlap of a head-on
 collision at twice the fastest grain speed, whichever is largest.  Default ``dt_fraction = 0.04``.
+
+The kernels take a few typed records (:class:`~beadpack.engine.pair_kernel.Grains`,
+:class:`~beadpack.engine.pair_kernel.PairList`, :class:`CellState`,
+:class:`~beadpack.engine.pair_kernel.Buffers`, :class:`~beadpack.engine.pair_kernel.ContactParams`,
+:class:`StepParams`), built by :class:`Simulation` from the packing's own arrays, so the kernels update
+the packing in place.  The integrator's own state, the adaptive cell parameters, is the
+:class:`IntegratorState` record, kept in ``Packing.integrator`` for exact restarts.
 """
 
 from __future__ import annotations
 
+import ast
+import logging
 import math
 import time as _time
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
 
 from beadpack.core.errors import NumericalBlowUp, ParameterError
-from beadpack.core.validate import check_range
+from beadpack.core.validate import check_int, check_range
 from beadpack.engine.cell import CellControl
-from beadpack.engine.contact_law import mu_code
 from beadpack.engine.equilibrium import EquilibriumCriteria, EquilibriumReport, equilibrium_report
-from beadpack.engine.hertz import hertz_overlap_from_force, hertz_stiffness
+from beadpack.engine.geometry import min_image, pair_sums
+from beadpack.engine.hertz import hertz_impact_overlap, hertz_overlap_from_force, hertz_stiffness
 from beadpack.engine.neighbours import build_pairs, remap_history, traversal_order
-from beadpack.engine.pair_kernel import NCOL, chunk_bounds, pair_forces, pair_forces_accumulate
+from beadpack.engine.pair_kernel import (
+    NCOL,
+    Buffers,
+    Grains,
+    PairList,
+    chunk_bounds,
+    contact_params,
+    pair_forces,
+    pair_forces_accumulate,
+)
 from beadpack.engine.state import Packing
+
+logger = logging.getLogger(__name__)
 
 DEFAULT_DT_FRACTION = 0.04
 #: overlap (relative to the diameter) beyond which the run stops
 DEFAULT_MAX_OVERLAP = 0.25
 
+#: a callback of :meth:`Simulation.run` and :meth:`Simulation.relax`
+Callback = Callable[["Simulation"], None]
 
-@nb.njit(cache=True, parallel=True, fastmath=True)
-def integrate_particles(
-    pos, vel, omega, force, torque, mass, inertia, acc, pbounds, L_old, L_new, dt, cundall, ref_pos, ref_L,
-    kin, disp_max,
-):  # fmt: skip
-    """Sum each grain's force over the pair chunks, then kick and drift that grain.
 
-    ``acc`` holds one (n, 6) block per pair chunk (see
-    :func:`beadpack.contact.pair_forces_accumulate`); each row is cleared once
-    read, so the blocks are zero for the next step's pair kernel.  Grains are cut into the
-    fixed chunks ``pbounds``; chunk ``c`` leaves its part of the kinetic
-    stress ``Σ m v_α²`` in ``kin[c]`` and its largest squared non-affine
-    displacement since the list was built in ``disp_max[c]``.
-    """
+# ---------------------------------------------------------------------------
+# the kernels' records
+# ---------------------------------------------------------------------------
+
+
+class CellState(NamedTuple):
+    """The cell as the time loop takes it: ``L`` and ``L_dot`` are updated in place."""
+
+    L: np.ndarray  # (3,) lengths
+    L_dot: np.ndarray  # (3,) dL/dt
+    modes: np.ndarray  # (3,) int64, STRESS or STRAIN_RATE (:mod:`beadpack.engine.cell`)
+    target: np.ndarray  # (3,) stress targets Σ_αα (Pa) of stress axes
+    rate: np.ndarray  # (3,) imposed strain rates of strain-rate axes (1/s, shrinking positive)
+    mass: np.ndarray  # (3,) cell masses M_α
+    omega: np.ndarray  # (3,) cell-mode frequencies ω_α
+    damping: float  # ζ_c
+    rate_cap: float  # ε̇_max (1/s)
+
+
+class StepParams(NamedTuple):
+    """Scalars of the leapfrog step."""
+
+    dt: float  # time step (s)
+    cundall: float  # local damping D (0: off)
+    rmax: float  # largest grain radius (for the list-rebuild check)
+
+
+@nb.njit(cache=True, fastmath=True)
+def _integrate_chunk(c, grains, buf, ref_pos, cell, step):
+    """:func:`integrate_particles` for the grains of chunk ``c``; serial.  ``cell`` (12,) holds the new
+    lengths, their inverses, the affine factors L_new/L_old and the inverse lengths at the list build."""
+    pos, vel, omega, force, torque = grains.pos, grains.vel, grains.omega, grains.force, grains.torque
+    mass, inertia = grains.mass, grains.inertia
+    acc, pbounds, kin, disp_max = buf.acc, buf.grain_bounds, buf.kin, buf.disp_max
+    dt, cundall = step.dt, step.cundall
+    l0, l1, l2 = cell[0], cell[1], cell[2]
+    il0, il1, il2 = cell[3], cell[4], cell[5]
+    s0, s1, s2 = cell[6], cell[7], cell[8]
+    ir0, ir1, ir2 = cell[9], cell[10], cell[11]
     n = pos.shape[0]
     nacc = acc.shape[0] // n
-    l0, l1, l2 = L_new[0], L_new[1], L_new[2]
-    il0, il1, il2 = 1.0 / l0, 1.0 / l1, 1.0 / l2
-    s0, s1, s2 = l0 / L_old[0], l1 / L_old[1], l2 / L_old[2]
-    ir0, ir1, ir2 = 1.0 / ref_L[0], 1.0 / ref_L[1], 1.0 / ref_L[2]
-    for c in nb.prange(pbounds.shape[0] - 1):
-        k0 = 0.0
-        k1 = 0.0
-        k2 = 0.0
-        dmax = 0.0
-        for p in range(pbounds[c], pbounds[c + 1]):
-            fx = 0.0
-            fy = 0.0
-            fz = 0.0
-            tx = 0.0
-            ty = 0.0
-            tz = 0.0
-            for b in range(nacc):
-                q = b * n + p
-                fx += acc[q, 0]
-                fy += acc[q, 1]
-                fz += acc[q, 2]
-                tx += acc[q, 3]
-                ty += acc[q, 4]
-                tz += acc[q, 5]
-                for col in range(6):
-                    acc[q, col] = 0.0
-            force[p, 0] = fx
-            force[p, 1] = fy
-            force[p, 2] = fz
-            torque[p, 0] = tx
-            torque[p, 1] = ty
-            torque[p, 2] = tz
-            vx = vel[p, 0]
-            vy = vel[p, 1]
-            vz = vel[p, 2]
-            wx = omega[p, 0]
-            wy = omega[p, 1]
-            wz = omega[p, 2]
-            if cundall > 0.0:
-                fx -= cundall * abs(fx) * np.sign(vx)
-                fy -= cundall * abs(fy) * np.sign(vy)
-                fz -= cundall * abs(fz) * np.sign(vz)
-                tx -= cundall * abs(tx) * np.sign(wx)
-                ty -= cundall * abs(ty) * np.sign(wy)
-                tz -= cundall * abs(tz) * np.sign(wz)
-            mp = mass[p]
-            im = dt / mp
-            ii = dt / inertia[p]
-            vx += fx * im
-            vy += fy * im
-            vz += fz * im
-            vel[p, 0] = vx
-            vel[p, 1] = vy
-            vel[p, 2] = vz
-            omega[p, 0] = wx + tx * ii
-            omega[p, 1] = wy + ty * ii
-            omega[p, 2] = wz + tz * ii
-            k0 += mp * vx * vx
-            k1 += mp * vy * vy
-            k2 += mp * vz * vz
-            # drift, affine rescaling with the cell, wrap into [0, L)
-            x = (pos[p, 0] + dt * vx) * s0
-            y = (pos[p, 1] + dt * vy) * s1
-            z = (pos[p, 2] + dt * vz) * s2
-            x -= l0 * math.floor(x * il0)
-            y -= l1 * math.floor(y * il1)
-            z -= l2 * math.floor(z * il2)
-            if x >= l0:
-                x = 0.0
-            if y >= l1:
-                y = 0.0
-            if z >= l2:
-                z = 0.0
-            pos[p, 0] = x
-            pos[p, 1] = y
-            pos[p, 2] = z
-            # non-affine displacement since the list was built (minimum image, reduced units)
-            dx = x * il0 - ref_pos[p, 0] * ir0
-            dy = y * il1 - ref_pos[p, 1] * ir1
-            dz = z * il2 - ref_pos[p, 2] * ir2
-            dx = (dx - np.rint(dx)) * l0
-            dy = (dy - np.rint(dy)) * l1
-            dz = (dz - np.rint(dz)) * l2
-            d2 = dx * dx + dy * dy + dz * dz
-            if d2 > dmax:
-                dmax = d2
-        kin[c, 0] = k0
-        kin[c, 1] = k1
-        kin[c, 2] = k2
-        disp_max[c] = dmax
+    k0 = 0.0
+    k1 = 0.0
+    k2 = 0.0
+    dmax = 0.0
+    for p in range(pbounds[c], pbounds[c + 1]):
+        fx = 0.0
+        fy = 0.0
+        fz = 0.0
+        tx = 0.0
+        ty = 0.0
+        tz = 0.0
+        for b in range(nacc):
+            q = b * n + p
+            fx += acc[q, 0]
+            fy += acc[q, 1]
+            fz += acc[q, 2]
+            tx += acc[q, 3]
+            ty += acc[q, 4]
+            tz += acc[q, 5]
+            for col in range(6):
+                acc[q, col] = 0.0
+        force[p, 0] = fx
+        force[p, 1] = fy
+        force[p, 2] = fz
+        torque[p, 0] = tx
+        torque[p, 1] = ty
+        torque[p, 2] = tz
+        vx = vel[p, 0]
+        vy = vel[p, 1]
+        vz = vel[p, 2]
+        wx = omega[p, 0]
+        wy = omega[p, 1]
+        wz = omega[p, 2]
+        if cundall > 0.0:
+            fx -= cundall * abs(fx) * np.sign(vx)
+            fy -= cundall * abs(fy) * np.sign(vy)
+            fz -= cundall * abs(fz) * np.sign(vz)
+            tx -= cundall * abs(tx) * np.sign(wx)
+            ty -= cundall * abs(ty) * np.sign(wy)
+            tz -= cundall * abs(tz) * np.sign(wz)
+        mp = mass[p]
+        im = dt / mp
+        ii = dt / inertia[p]
+        vx += fx * im
+        vy += fy * im
+        vz += fz * im
+        vel[p, 0] = vx
+        vel[p, 1] = vy
+        vel[p, 2] = vz
+        omega[p, 0] = wx + tx * ii
+        omega[p, 1] = wy + ty * ii
+        omega[p, 2] = wz + tz * ii
+        k0 += mp * vx * vx
+        k1 += mp * vy * vy
+        k2 += mp * vz * vz
+        # drift, affine rescaling with the cell, wrap into [0, L)
+        x = (pos[p, 0] + dt * vx) * s0
+        y = (pos[p, 1] + dt * vy) * s1
+        z = (pos[p, 2] + dt * vz) * s2
+        x -= l0 * math.floor(x * il0)
+        y -= l1 * math.floor(y * il1)
+        z -= l2 * math.floor(z * il2)
+        if x >= l0:
+            x = 0.0
+        if y >= l1:
+            y = 0.0
+        if z >= l2:
+            z = 0.0
+        pos[p, 0] = x
+        pos[p, 1] = y
+        pos[p, 2] = z
+        # non-affine displacement since the list was built (minimum image, reduced units)
+        dx = min_image(x * il0 - ref_pos[p, 0] * ir0, 1.0) * l0
+        dy = min_image(y * il1 - ref_pos[p, 1] * ir1, 1.0) * l1
+        dz = min_image(z * il2 - ref_pos[p, 2] * ir2, 1.0) * l2
+        d2 = dx * dx + dy * dy + dz * dz
+        if d2 > dmax:
+            dmax = d2
+    kin[c, 0] = k0
+    kin[c, 1] = k1
+    kin[c, 2] = k2
+    disp_max[c] = dmax
+
+
+@nb.njit(cache=True, parallel=True, fastmath=True)
+def integrate_particles(grains, buf, L_old, L_new, pairs, step):
+    """Sum each grain's force over the pair chunks, then kick and drift that grain.
+
+    ``buf.acc`` holds one (n, 6) block per pair chunk (see
+    :func:`beadpack.engine.pair_kernel.pair_forces_accumulate`); each row is cleared once
+    read, so the blocks are zero for the next step's pair kernel.  Grains are cut into the
+    fixed chunks ``buf.grain_bounds``; chunk ``c`` leaves its part of the kinetic
+    stress ``Σ m v_α²`` in ``buf.kin[c]`` and its largest squared non-affine
+    displacement since the list was built (at ``pairs.ref_pos``, ``pairs.ref_L``) in ``buf.disp_max[c]``.
+    Each chunk is a call of a serial function: numba's parallel loops lose writes to arrays held in a
+    named tuple (numba issues 5872, 7135), a plain function does not.
+    """
+    ref_L = pairs.ref_L
+    # the cell's factors, computed once for all chunks: L_new, 1/L_new, L_new/L_old, 1/L at the list build
+    cell = np.empty(12)
+    for a in range(3):
+        cell[a] = L_new[a]
+        cell[3 + a] = 1.0 / L_new[a]
+        cell[6 + a] = L_new[a] / L_old[a]
+        cell[9 + a] = 1.0 / ref_L[a]
+    for c in nb.prange(buf.grain_bounds.shape[0] - 1):
+        _integrate_chunk(c, grains, buf, pairs.ref_pos, cell, step)
 
 
 @nb.njit(cache=True)
-def update_cell(L, L_dot, virial, kin, modes, target, rate, cell_mass, omega_c, cell_damping, rate_cap, dt):
-    """One leapfrog step of the cell lengths; returns the new L.  Serial, tiny."""
+def update_cell(cell, virial, kin, dt):
+    """One leapfrog step of the cell lengths (``cell.L_dot`` updated in place); returns the new L.  Serial, tiny."""
+    L, L_dot = cell.L, cell.L_dot
     vol = L[0] * L[1] * L[2]
     L_new = np.empty(3)
     for a in range(3):
-        if modes[a] == 0:
+        if cell.modes[a] == 0:
             sig = (virial[a] + kin[a]) / vol
-            acc = vol / (cell_mass[a] * L[a]) * (sig - target[a])
-            acc -= 2.0 * cell_damping * omega_c[a] * L_dot[a]
+            acc = vol / (cell.mass[a] * L[a]) * (sig - cell.target[a])
+            acc -= 2.0 * cell.damping * cell.omega[a] * L_dot[a]
             ld = L_dot[a] + dt * acc
-            cap = rate_cap * L[a]
+            cap = cell.rate_cap * L[a]
             if ld > cap:
                 ld = cap
             elif ld < -cap:
                 ld = -cap
             L_dot[a] = ld
         else:
-            L_dot[a] = -rate[a] * L[a]
+            L_dot[a] = -cell.rate[a] * L[a]
         L_new[a] = L[a] + dt * L_dot[a]
     return L_new
 
 
 @nb.njit(cache=True)
-def advance_steps(
-    nsteps, pos, vel, omega, radius, mass, inertia, L, L_dot, pair_i, pair_j, active, tang, h_prev, bounds, acc,
-    vir, h_max, force, torque, pbounds, nbr_pos, nbr_L, kin, disp_max, modes, target, srate, cell_mass, omega_c,
-    cell_damping, rate_cap, e_tilde, alpha_t, mu, zeta, dt, cundall, rmax, skin, t_now,
-):  # fmt: skip
+def advance_steps(nsteps, grains, pairs, cell, buf, law, step, t_now):
     """Up to ``nsteps`` leapfrog steps without returning to Python.
 
+    ``grains``, ``pairs``, ``buf``, ``law``: the records of :mod:`beadpack.engine.pair_kernel`;
+    ``cell`` a :class:`CellState` (``cell.L`` is updated in place); ``step`` a :class:`StepParams`.
     Stops after the step at which the Verlet list may miss a pair (the caller
-    rebuilds it).  ``L`` is updated in place.  Returns (steps done, new time).
+    rebuilds it).  Returns (steps done, new time).
     Chunked partial sums (virial, kinetic stress) are added in chunk order.
     """
+    L, L_dot = cell.L, cell.L_dot
+    vir, kin, disp_max = buf.virial, buf.kin, buf.disp_max
+    nbr_L, skin = pairs.ref_L, pairs.skin
+    dt, rmax = step.dt, step.rmax
     rate = np.empty(3)
     virial = np.empty(3)
     ksum = np.empty(3)
@@ -200,8 +270,7 @@ def advance_steps(
     for _ in range(nsteps):
         for a in range(3):
             rate[a] = -L_dot[a] / L[a]
-        pair_forces_accumulate(pos, vel, omega, radius, mass, L, rate, pair_i, pair_j, active, tang, h_prev,
-                               bounds, acc, vir, h_max, e_tilde, alpha_t, mu, zeta, dt)  # fmt: skip
+        pair_forces_accumulate(grains, pairs, L, rate, law, dt, buf)
         for a in range(3):
             virial[a] = 0.0
             ksum[a] = 0.0
@@ -209,10 +278,8 @@ def advance_steps(
                 virial[a] += vir[c, a]
             for c in range(kin.shape[0]):
                 ksum[a] += kin[c, a]
-        L_new = update_cell(L, L_dot, virial, ksum, modes, target, srate, cell_mass, omega_c,
-                            cell_damping, rate_cap, dt)  # fmt: skip
-        integrate_particles(pos, vel, omega, force, torque, mass, inertia, acc, pbounds, L, L_new, dt, cundall,
-                            nbr_pos, nbr_L, kin, disp_max)  # fmt: skip
+        L_new = update_cell(cell, virial, ksum, dt)
+        integrate_particles(grains, buf, L, L_new, pairs, step)
         strain = 0.0
         for a in range(3):
             L[a] = L_new[a]
@@ -228,6 +295,60 @@ def advance_steps(
         if 2.0 * math.sqrt(dmax) + 2.0 * strain * (2.0 * rmax + skin) > skin:
             break
     return done, t_now
+
+
+# ---------------------------------------------------------------------------
+# the integrator's own state
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class IntegratorState:
+    """The adaptive cell parameters of a :class:`Simulation`, the one part of an exact restart that is not
+    the physical state of the packing.
+
+    Every ``refresh_every`` steps the Simulation re-evaluates, from the current contacts, the cell masses
+    ``cell_mass`` (M_α, with the floor that keeps ω_c dt ≤ 0.3), the cell-mode frequencies ``cell_omega``
+    (ω_α) and the strain-rate cap ``rate_cap`` (ε̇_max), for the cell control ``control``
+    (:meth:`CellControl.to_dict`); docs/model.md.  Between two refreshes they are constant, so a run
+    continued from a saved state must start from the same values: the Simulation keeps the record in
+    ``Packing.integrator`` as :meth:`to_dict` (plain data, which every state file stores exactly).  A
+    Simulation under another control computes them afresh.
+    """
+
+    control: dict
+    cell_mass: tuple[float, float, float]
+    cell_omega: tuple[float, float, float]
+    rate_cap: float
+
+    def to_dict(self) -> dict:
+        return {
+            "control": self.control,
+            "cell_mass": list(self.cell_mass),
+            "cell_omega": list(self.cell_omega),
+            "rate_cap": self.rate_cap,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> IntegratorState:
+        return cls(dict(d["control"]), tuple(d["cell_mass"]), tuple(d["cell_omega"]), float(d["rate_cap"]))
+
+    @classmethod
+    def from_legacy(cls, cell_gain: np.ndarray, control_key: str) -> IntegratorState:
+        """The record of a state saved before this class existed: ``cell_gain`` = [M_1..3, ω_1..3, ε̇_max]
+        and ``meta["_cell_control"]`` = ``repr(sorted(control.to_dict().items()))``."""
+        g = [float(x) for x in np.asarray(cell_gain, dtype=np.float64)]
+        return cls(dict(ast.literal_eval(control_key)), tuple(g[0:3]), tuple(g[3:6]), g[6])
+
+    @classmethod
+    def of(cls, p: Packing) -> IntegratorState | None:
+        """The record a packing holds, if any (``p.integrator``, or the legacy ``cell_gain`` fields)."""
+        if p.integrator is not None:
+            return cls.from_dict(p.integrator)
+        key = p.meta.get("_cell_control")
+        if p.cell_gain is not None and isinstance(key, str):
+            return cls.from_legacy(p.cell_gain, key)
+        return None
 
 
 @dataclass
@@ -258,9 +379,18 @@ class RunReport:
 class Simulation:
     """Drives a :class:`Packing` in time under a :class:`CellControl`.
 
-    The packing is advanced in place; call ``packing.copy()`` first to keep the
-    original.  ``cundall`` is the local-damping coefficient D (0 = off, the
-    paper-faithful dynamics with viscous normal damping only).
+    The packing is advanced in place (it is an ADVANCE step, docs/protocols.md); call
+    ``packing.copy()`` first to keep the original.  ``cundall`` is the local-damping coefficient D
+    (0 = off, the paper-faithful dynamics with viscous normal damping only).
+
+    ``refresh_every``: every that many steps *of the absolute step count* (``packing.step``) the time
+    step and the cell parameters (:class:`IntegratorState`) are re-evaluated and the state is checked
+    for a blow-up, so that a run continued from a saved state takes the same path as an uninterrupted
+    one.  (:meth:`relax` checks the equilibrium criteria on its own period, ``equilibrium_every``.)
+
+    Callbacks: both :meth:`run` and :meth:`relax` take ``callback(sim: Simulation) -> None``; run calls
+    it after each refresh, relax after each equilibrium check, with the report in
+    :attr:`last_equilibrium`.
     """
 
     def __init__(
@@ -274,7 +404,7 @@ class Simulation:
         max_overlap: float = DEFAULT_MAX_OVERLAP,
         criteria: EquilibriumCriteria | None = None,
         dt: float | None = None,
-        check_every: int = 100,
+        refresh_every: int = 100,
         only_contacts: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> None:
         if packing.n < 2:
@@ -282,9 +412,10 @@ class Simulation:
         check_range("cundall", cundall, 0.0, 1.0, high_open=True)
         check_range("dt_fraction", dt_fraction, 0.0, 0.5, low_open=True)
         check_range("max_overlap", max_overlap, 0.0, 1.0, low_open=True)
-        self._allowed = None
         if dt is not None:
             check_range("dt", dt, 0.0, math.inf, low_open=True)
+        self.refresh_every = check_int("refresh_every", refresh_every, 1)
+        _check_finite(packing)
         self.p = packing
         self.control = control if control is not None else CellControl.fixed()
         self.cundall = float(cundall)
@@ -292,6 +423,8 @@ class Simulation:
         self.fixed_dt = dt
         self.max_overlap = float(max_overlap)
         self.criteria = criteria if criteria is not None else EquilibriumCriteria()
+        #: the equilibrium report of :meth:`relax`'s last check (None before one)
+        self.last_equilibrium: EquilibriumReport | None = None
         a = packing.diameter
         if skin is None:
             skin = packing.skin if packing.skin > 0 else 0.1 * a
@@ -306,17 +439,18 @@ class Simulation:
         self._inertia = np.ascontiguousarray(packing.inertia)
         self._grain_mass = float(self._mass.mean())
         self._rmax = float(packing.radius.max())
-        self._mu = mu_code(packing.law.mu)
         self._modes = self.control.mode_codes
         n = packing.n
         # one chunk per thread, fixed for the life of the simulation (reproducibility)
         self.nchunk = max(int(nb.get_num_threads()), 1)
-        self._pbounds = chunk_bounds(n, self.nchunk)
-        self._disp_max = np.zeros(self.nchunk)
-        self._vir = np.zeros((self.nchunk, 3))
-        self._h_max = np.zeros(self.nchunk)
-        self._acc = np.zeros((self.nchunk * n, 6))
-        self._omega_c = np.zeros(3)
+        self._buf = Buffers(
+            acc=np.zeros((self.nchunk * n, 6)),
+            virial=np.zeros((self.nchunk, 3)),
+            h_max=np.zeros(self.nchunk),
+            kin=np.zeros((self.nchunk, 3)),
+            disp_max=np.zeros(self.nchunk),
+            grain_bounds=chunk_bounds(n, self.nchunk),
+        )
         self.rebuilds = 0
         # restrict forces to a given contact set (i, j): no new contact can form
         if only_contacts is not None:
@@ -332,19 +466,18 @@ class Simulation:
             self._rebuild(first=packing.nbr_pos is None)
         else:
             self._pair_setup()
-        self.check_every = int(check_every)
-        if self.check_every < 1:
-            raise ParameterError(f"check_every = {check_every} must be >= 1")
         # the kinetic stress of the last half step, as the particle kernel leaves it
-        self._kin = np.zeros((self.nchunk, 3))
-        self._kin[0] = np.einsum("i,ia->a", self._mass, packing.vel * packing.vel)
+        self._buf.kin[0] = np.einsum("i,ia->a", self._mass, packing.vel * packing.vel)
         if packing.dt <= 0 or dt is not None:
             packing.dt = self.time_step()
-        key = repr(sorted(self.control.to_dict().items()))
-        if packing.cell_gain is None or packing.meta.get("_cell_control") != key:
-            packing.meta["_cell_control"] = key
+        saved = IntegratorState.of(packing)
+        if saved is not None and saved.control == self.control.to_dict():
+            self._set_integrator(saved)
+        else:
             self._update_cell_params()
-        self._load_cell_params()
+        # the record lives in packing.integrator only (the fields of states saved before it are dropped)
+        packing.cell_gain = None
+        packing.meta.pop("_cell_control", None)
 
     # ------------------------------------------------------------ neighbours
     def _pair_setup(self) -> None:
@@ -377,6 +510,17 @@ class Simulation:
         if not first:
             self.rebuilds += 1
 
+    # ------------------------------------------------- the kernels' records
+    def _grains(self) -> Grains:
+        p = self.p
+        return Grains(p.pos, p.vel, p.omega, p.radius, self._mass, self._inertia, p.force, p.torque)
+
+    def _pairs(self, tang: np.ndarray | None = None, h_prev: np.ndarray | None = None) -> PairList:
+        p = self.p
+        tang = p.tangential if tang is None else tang
+        h_prev = p.h_prev if h_prev is None else h_prev
+        return PairList(p.pair_i, p.pair_j, self._active, tang, h_prev, self._bounds, p.nbr_pos, p.nbr_L, self.skin)
+
     # -------------------------------------------------------------- controls
     def _target_pressure(self) -> float:
         pr = self.control.reference_pressure
@@ -401,13 +545,13 @@ class Simulation:
         # head-on Hertz collision at twice the fastest grain speed
         vmax = 2.0 * float(np.sqrt((p.vel**2).sum(axis=1).max())) if p.n else 0.0
         mstar = 0.5 * self._grain_mass
-        h_coll = (15.0 * mstar * vmax**2 / (16.0 * 0.5 * et * math.sqrt(rstar))) ** 0.4
+        h_coll = hertz_impact_overlap(vmax, mstar, rstar, et)
         h_ref = max(h_max, 2.0 * h_p, h_coll)
         kn = float(hertz_stiffness(h_ref, rstar, et))
         return self.dt_fraction * math.pi * math.sqrt(mstar / kn)
 
     def _update_cell_params(self, contacts=None) -> None:
-        """Recompute cell mass, cell-mode frequency and rate cap; stored in the packing."""
+        """Recompute cell mass, cell-mode frequency and rate cap (the :class:`IntegratorState`)."""
         p = self.p
         a = p.diameter
         mass = self.control.cell_mass(p.L, self._grain_mass, a)
@@ -434,27 +578,27 @@ class Simulation:
             # a light cell must stay well inside the leapfrog stability limit: ω_c dt ≤ 0.3
             mass = np.maximum(mass, p.volume * voigt * (p.dt / 0.3) ** 2 / p.L**2)
         omega_c = share * np.sqrt(p.volume * caa / (mass * p.L**2))
-        p.cell_gain = np.concatenate([mass, omega_c, [cap]])
+        self._set_integrator(IntegratorState(self.control.to_dict(), tuple(float(x) for x in mass),
+                                             tuple(float(x) for x in omega_c), float(cap)))  # fmt: skip
 
-    def _load_cell_params(self) -> None:
-        g = self.p.cell_gain
-        self._cell_mass = g[0:3].copy()
-        self._omega_c = g[3:6].copy()
-        self._rate_cap = float(g[6])
+    def _set_integrator(self, state: IntegratorState) -> None:
+        self.integrator = state
+        self.p.integrator = state.to_dict()
+        self._cell_mass = np.array(state.cell_mass, dtype=np.float64)
+        self._omega_c = np.array(state.cell_omega, dtype=np.float64)
+        self._rate_cap = float(state.rate_cap)
 
     # ------------------------------------------------------------------ run
     def _advance(self, nsteps: int) -> int:
         """Advance up to ``nsteps``; stops early when the list must be rebuilt."""
         p = self.p
         c = self.control
-        done, p.time = advance_steps(
-            int(nsteps), p.pos, p.vel, p.omega, p.radius, self._mass, self._inertia, p.L, p.L_dot,
-            p.pair_i, p.pair_j, self._active, p.tangential, p.h_prev, self._bounds, self._acc, self._vir,
-            self._h_max, p.force, p.torque, self._pbounds, p.nbr_pos, p.nbr_L, self._kin, self._disp_max, self._modes,
-            c.stress, c.strain_rate, self._cell_mass, self._omega_c, float(c.cell_damping), self._rate_cap,
-            p.material.E_tilde, p.material.alpha_T, self._mu, float(p.law.zeta), float(p.dt), self.cundall,
-            self._rmax, self.skin, float(p.time),
-        )  # fmt: skip
+        cell = CellState(p.L, p.L_dot, self._modes, c.stress, c.strain_rate, self._cell_mass, self._omega_c,
+                         float(c.cell_damping), self._rate_cap)  # fmt: skip
+        step = StepParams(float(p.dt), self.cundall, self._rmax)
+        law = contact_params(p.material, p.law)
+        done, p.time = advance_steps(int(nsteps), self._grains(), self._pairs(), cell, self._buf, law, step,
+                                     float(p.time))  # fmt: skip
         p.step += int(done)
         return int(done)
 
@@ -466,7 +610,7 @@ class Simulation:
                 f"non-finite state at step {p.step} (grains {bad[:10].tolist()}); dt = {p.dt:.3e} s. "
                 "Try a smaller dt_fraction or a lower inertia number."
             )
-        hmax = float(self._h_max.max())
+        hmax = float(self._buf.h_max.max())
         if hmax > self.max_overlap * p.diameter:
             k = int(np.argmax(self.pair_table()[:, 11]))
             raise NumericalBlowUp(
@@ -481,46 +625,39 @@ class Simulation:
         rate = float(np.max(np.abs(self.p.L_dot / self.p.L)))
         return rate * math.sqrt(self._grain_mass / (self.p.diameter * pr))
 
-    def run(self, nsteps: int, *, callback=None) -> RunReport:
-        """Advance exactly ``nsteps`` steps.
-
-        Every ``check_every`` steps *of the absolute step count* the time step
-        and the cell parameters are re-evaluated, so that a run continued from a
-        saved state takes the same path as an uninterrupted one.
-        """
-        if nsteps < 0:
-            raise ParameterError(f"nsteps = {nsteps} must be >= 0")
+    def run(self, nsteps: int, *, callback: Callback | None = None) -> RunReport:
+        """Advance exactly ``nsteps`` steps (in place); ``callback(sim)`` after each refresh (class docstring)."""
+        nsteps = check_int("nsteps", nsteps, 0)
+        _check_finite(self.p)
         p = self.p
         t0 = _time.perf_counter()
-        target = p.step + int(nsteps)
-        ce = self.check_every
+        target = p.step + nsteps
+        every = self.refresh_every
         imax = 0.0
         r0 = self.rebuilds
         while p.step < target:
-            next_check = (p.step // ce + 1) * ce
-            chunk = min(target, next_check) - p.step
+            next_refresh = (p.step // every + 1) * every
+            chunk = min(target, next_refresh) - p.step
             done = self._advance(chunk)
             if done < chunk:
                 self._check_blowup()
                 self._rebuild()
-            if p.step % ce == 0:
+            if p.step % every == 0:
                 self._check_blowup()
-                self._periodic()
+                self._refresh()
                 imax = max(imax, self.inertia_number())
                 if callback is not None:
                     callback(self)
         self._check_blowup()
-        return RunReport(
-            steps=int(nsteps), seconds=_time.perf_counter() - t0, inertia_max=imax, rebuilds=self.rebuilds - r0
-        )
+        return RunReport(steps=nsteps, seconds=_time.perf_counter() - t0, inertia_max=imax,
+                         rebuilds=self.rebuilds - r0)  # fmt: skip
 
-    def _periodic(self) -> None:
+    def _refresh(self) -> None:
         # one contact list for both updates: building it is the serial cost of this call
         c = self.p.contacts(include_zero_force=True)
         if self.fixed_dt is None:
             self.p.dt = self.time_step(c)
         self._update_cell_params(c)
-        self._load_cell_params()
 
     def equilibrium(self) -> EquilibriumReport:
         return equilibrium_report(self.p, self.control, self.criteria)
@@ -529,24 +666,29 @@ class Simulation:
         self,
         max_steps: int = 1_000_000,
         *,
-        check_every: int = 200,
+        equilibrium_every: int = 200,
         min_steps: int = 0,
-        callback=None,
+        callback: Callback | None = None,
     ) -> RunReport:
-        """Run until the equilibrium criteria hold (checked every ``check_every`` steps)."""
+        """Run (in place) until the equilibrium criteria hold, measured every ``equilibrium_every`` steps.
+
+        ``callback(sim)`` is called after each measurement, with the report in :attr:`last_equilibrium`.
+        """
+        max_steps = check_int("max_steps", max_steps, 0)
+        every = check_int("equilibrium_every", equilibrium_every, 1)
         t0 = _time.perf_counter()
         steps = 0
         imax = 0.0
         r0 = self.rebuilds
         rep = None
         while steps < max_steps:
-            n = min(check_every, max_steps - steps)
+            n = min(every, max_steps - steps)
             r = self.run(n)
             steps += n
             imax = max(imax, r.inertia_max)
-            rep = self.equilibrium()
+            rep = self.last_equilibrium = self.equilibrium()
             if callback is not None:
-                callback(self, rep)
+                callback(self)
             if steps >= min_steps and rep.ok:
                 return RunReport(steps, _time.perf_counter() - t0, True, rep, imax, self.rebuilds - r0)
         return RunReport(steps, _time.perf_counter() - t0, False, rep, imax, self.rebuilds - r0)
@@ -556,17 +698,14 @@ class Simulation:
         """Per-pair forces at the current positions, history untouched (columns: :func:`pair_forces`)."""
         p = self.p
         out = np.zeros((p.pair_i.shape[0], NCOL))
-        pair_forces(
-            p.pos, p.vel, p.omega, p.radius, self._mass, p.L, -p.L_dot / p.L, p.pair_i, p.pair_j, self._active,
-            p.tangential.copy(), p.h_prev.copy(), out, p.material.E_tilde, p.material.alpha_T, self._mu,
-            float(p.law.zeta), p.dt, False,
-        )  # fmt: skip
+        pairs = self._pairs(p.tangential.copy(), p.h_prev.copy())
+        pair_forces(self._grains(), pairs, p.L, -p.L_dot / p.L, contact_params(p.material, p.law), p.dt, out, False)
         return out
 
     def step_stress(self) -> np.ndarray:
         """Diagonal stress the cell control acted on in the last step: every contact force
         (viscous part included) and the kinetic term, eq. (1)."""
-        return (self._vir.sum(axis=0) + self._kin.sum(axis=0)) / self.p.volume
+        return (self._buf.virial.sum(axis=0) + self._buf.kin.sum(axis=0)) / self.p.volume
 
     # ------------------------------------------------------------- energies
     def energies(self) -> dict:
@@ -580,12 +719,11 @@ class Simulation:
         m = self._mass
         # forces at the current positions without touching the history
         out = self.pair_table()
-        f = np.zeros((p.n, 3))
+        i, j = p.pair_i, p.pair_j
+        f = pair_sums(i, j, out[:, 0:3], p.n)
         tq = np.zeros((p.n, 3))
-        np.add.at(f, p.pair_j, out[:, 0:3])
-        np.add.at(f, p.pair_i, -out[:, 0:3])
-        np.add.at(tq, p.pair_i, out[:, 3:6])
-        np.add.at(tq, p.pair_j, out[:, 6:9])
+        for a in range(3):
+            tq[:, a] = np.bincount(i, out[:, 3 + a], p.n) + np.bincount(j, out[:, 6 + a], p.n)
         v = p.vel + 0.5 * p.dt * f / m[:, None]
         w = p.omega + 0.5 * p.dt * tq / self._inertia[:, None]
         ek = 0.5 * float(np.sum(m[:, None] * v * v))
@@ -593,13 +731,27 @@ class Simulation:
         h = out[:, 11]
         eh = 0.4 * float(np.sum(out[:, 10] * h))
         c = h > 0
-        kt = (
-            p.material.alpha_T
-            * p.material.E_tilde
-            * np.sqrt(
-                (p.radius[p.pair_i] * p.radius[p.pair_j] / (p.radius[p.pair_i] + p.radius[p.pair_j])) * np.maximum(h, 0)
-            )
-        )
+        rstar = p.radius[i] * p.radius[j] / (p.radius[i] + p.radius[j])
+        kt = p.material.alpha_T * hertz_stiffness(h, rstar, p.material.E_tilde)
         t2 = np.sum(p.tangential**2, axis=1)
         et = 0.5 * float(np.sum(t2[c] / kt[c])) if c.any() else 0.0
         return {"kinetic": ek, "rotational": er, "hertz": eh, "tangential": et, "total": ek + er + eh + et}
+
+
+#: the fields of a packing that must be finite before it is run
+_FINITE_FIELDS = ("pos", "radius", "L", "vel", "omega", "L_dot", "tangential", "h_prev")
+
+
+def _check_finite(p: Packing) -> None:
+    """Refuse a non-finite state (a NaN or inf would reach the kernels), naming the field and the first index."""
+    for name in _FINITE_FIELDS:
+        v = np.asarray(getattr(p, name))
+        bad = ~np.isfinite(v)
+        if bad.any():
+            idx = tuple(int(x) for x in np.argwhere(bad)[0])
+            where = f"[{', '.join(map(str, idx))}]" if idx else ""
+            raise ParameterError(
+                f"packing.{name}{where} = {float(v[idx])!r} is not finite: a state must be finite to be run"
+            )
+    if not math.isfinite(p.dt):
+        raise ParameterError(f"packing.dt = {p.dt!r} is not finite: a state must be finite to be run")

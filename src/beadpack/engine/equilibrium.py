@@ -19,6 +19,7 @@ import numpy as np
 
 from beadpack.core.validate import check_range
 from beadpack.engine.cell import STRESS, CellControl
+from beadpack.engine.geometry import net_force_torque
 from beadpack.engine.network import rattlers
 from beadpack.engine.state import Packing
 
@@ -86,20 +87,9 @@ class EquilibriumReport:
 
 
 def net_forces(p: Packing) -> tuple[np.ndarray, np.ndarray]:
-    """Net contact force and torque on each grain from the elastic contact forces."""
-    c = p.contacts(include_zero_force=True)
-    f = np.zeros((p.n, 3))
-    t = np.zeros((p.n, 3))
-    F = c.force
-    for a in range(3):
-        f[:, a] = np.bincount(c.j, F[:, a], p.n) - np.bincount(c.i, F[:, a], p.n)
-    d = np.linalg.norm(c.branch, axis=1) if len(c) else np.zeros(0)
-    li = (c.r_i * d / (c.r_i + c.r_j))[:, None]
-    lj = (c.r_j * d / (c.r_i + c.r_j))[:, None]
-    q = np.cross(c.normal, c.T) if len(c) else np.zeros((0, 3))
-    for a in range(3):
-        t[:, a] = np.bincount(c.i, -(li * q)[:, a], p.n) + np.bincount(c.j, -(lj * q)[:, a], p.n)
-    return f, t
+    """Net contact force and torque on each grain from the elastic contact forces
+    (:func:`beadpack.engine.geometry.net_force_torque` of every overlapping pair)."""
+    return net_force_torque(p.contacts(include_zero_force=True), p.n)
 
 
 def equilibrium_report(

@@ -1,13 +1,15 @@
-"""Pair geometry, one definition each: the minimum image, the lever arms, and the net contact force
-and torque on every grain (eq. 8 conventions; the DEM kernel's scalar twin is
-:func:`beadpack.engine.pair_kernel._min_image`).
+"""Pair geometry, one definition each: the minimum image, the lever arms, and the net contact force and torque
+on every grain (eq. 8 conventions).
+
+:func:`minimum_image` works on numpy arrays; :func:`min_image` is its jitted scalar twin, used by every numba
+kernel (pair forces, neighbour lists, the enthalpy minimiser, the list-rebuild check).  This module imports no
+other beadpack module, so that :mod:`beadpack.engine.state` can use it.
 """
 
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
-
-from beadpack.engine.state import Contacts
 
 
 def minimum_image(d: np.ndarray, L: np.ndarray) -> np.ndarray:
@@ -15,31 +17,52 @@ def minimum_image(d: np.ndarray, L: np.ndarray) -> np.ndarray:
     return d - L * np.rint(d / L)
 
 
-def lever_arms(c: Contacts) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+@nb.njit(cache=True, fastmath=True, inline="always")
+def min_image(d, length):
+    """Scalar twin of :func:`minimum_image` for one coordinate difference, by one shift.
+
+    Equal to ``d - length * rint(d / length)`` for ``|d| < 1.5 length``, which holds for positions inside
+    the cell, as every kernel keeps them (:func:`beadpack.engine.dynamics.integrate_particles` wraps them
+    into [0, L)).  Predictable branches beat ``rint`` and a division in the pair loop.
+    """
+    if d > 0.5 * length:
+        return d - length
+    if d < -0.5 * length:
+        return d + length
+    return d
+
+
+def lever_arms(c) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Centre distance d and lever arms ``l_i = R_i d/(R_i+R_j)``, ``l_j = R_j d/(R_i+R_j)`` (eq. 8).
 
-    They sum to d, as in the DEM kernel, so a rigid rotation of a pair moves neither contact point
-    relative to the other.
+    ``c`` is a :class:`~beadpack.engine.state.Contacts` record.  The arms sum to d, as in the DEM kernel, so
+    a rigid rotation of a pair moves neither contact point relative to the other.
     """
     d = np.linalg.norm(c.branch, axis=1) if len(c) else np.zeros(0)
     s = c.r_i + c.r_j
     return d, c.r_i * d / s, c.r_j * d / s
 
 
-def net_force_torque(c: Contacts, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Net contact force and torque (n, 3) on each grain from the contacts' elastic forces.
+def pair_sums(i: np.ndarray, j: np.ndarray, f: np.ndarray, n: int) -> np.ndarray:
+    """Net force (n, 3) on each grain from pair forces ``f`` (k, 3) that i exerts on j (j gets +f, i −f)."""
+    out = np.zeros((n, 3))
+    for a in range(3):
+        out[:, a] = np.bincount(j, f[:, a], n) - np.bincount(i, f[:, a], n)
+    return out
+
+
+def net_force_torque(c, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Net contact force and torque (n, 3) on each grain from the elastic forces of the contacts ``c``.
 
     Grain j receives ``F = N n + T``, grain i ``-F``; the torques are ``-l_i n × T`` on i and
-    ``-l_j n × T`` on j.
+    ``-l_j n × T`` on j (:func:`lever_arms`).
     """
-    f = np.zeros((n, 3))
-    t = np.zeros((n, 3))
     if not len(c):
-        return f, t
-    F = c.force
+        return np.zeros((n, 3)), np.zeros((n, 3))
+    f = pair_sums(c.i, c.j, c.force, n)
+    t = np.zeros((n, 3))
     _, li, lj = lever_arms(c)
     q = np.cross(c.normal, c.T)
     for a in range(3):
-        f[:, a] = np.bincount(c.j, F[:, a], n) - np.bincount(c.i, F[:, a], n)
         t[:, a] = np.bincount(c.i, -(li * q[:, a]), n) + np.bincount(c.j, -(lj * q[:, a]), n)
     return f, t

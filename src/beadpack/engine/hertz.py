@@ -1,11 +1,23 @@
-"""TODO docstring (contact)."""
+"""The Hertz law of the normal contact (§II A, eq. 3), the one place it is written.
+
+For two spheres of radii R_i, R_j with overlap h ≥ 0, ``R* = R_i R_j/(R_i+R_j)`` and ``Ẽ = E/(1−ν²)``::
+
+    N = (2/3) Ẽ √R* h^{3/2},    K_N = dN/dh = Ẽ √(R* h) = (3/2) N / h
+
+(for equal spheres of diameter a, ``N = (Ẽ √a / 3) h^{3/2}``).  The numpy functions take arrays and clip
+h at 0; the ``*_1`` functions are their jitted scalar twins for the numba kernels (h > 0 there), inlined so
+that each kernel performs exactly the floating-point operations written here.
+"""
 
 from __future__ import annotations
 
+import math
+
+import numba as nb
 import numpy as np
 
 # ---------------------------------------------------------------------------
-# scalar helpers (also used by the tests and by elasticity)
+# arrays (analysis, elasticity, protocols)
 # ---------------------------------------------------------------------------
 
 
@@ -44,3 +56,32 @@ def hertz_overlap_from_force(N, r_star, e_tilde):
 def hertz_energy(h, r_star, e_tilde):
     """Elastic energy of a Hertz contact, (2/5) N h."""
     return 0.4 * hertz_force(h, r_star, e_tilde) * np.maximum(h, 0.0)
+
+
+# ---------------------------------------------------------------------------
+# scalars (numba kernels)
+# ---------------------------------------------------------------------------
+
+
+@nb.njit(cache=True, inline="always")
+def hertz_stiffness_1(h, r_star, e_tilde):
+    """Scalar K_N = Ẽ √(R* h) for h > 0."""
+    return e_tilde * math.sqrt(r_star * h)
+
+
+@nb.njit(cache=True, inline="always")
+def hertz_force_from_stiffness_1(k_n, h):
+    """Scalar N = (2/3) K_N h, for a kernel that needs both K_N and N."""
+    return (2.0 / 3.0) * k_n * h
+
+
+@nb.njit(cache=True, inline="always")
+def hertz_force_1(h, r_star, e_tilde):
+    """Scalar N = (2/3) Ẽ √(R* h) h for h > 0, for a kernel that needs N only."""
+    return (2.0 / 3.0) * e_tilde * math.sqrt(r_star * h) * h
+
+
+def hertz_impact_overlap(v, m_star, r_star, e_tilde):
+    """Peak overlap of a head-on Hertz collision at relative speed v (reduced mass m*):
+    ``h = (15 m* v² / (16 E* √R*))^{2/5}`` with E* = Ẽ/2 (scalars)."""
+    return (15.0 * m_star * v**2 / (16.0 * 0.5 * e_tilde * math.sqrt(r_star))) ** 0.4

@@ -18,11 +18,15 @@ a stress error of ``g a² / (Ω / n)`` on the cell.
 from __future__ import annotations
 
 import math
+from dataclasses import asdict, dataclass
 
 import numba as nb
 import numpy as np
 from scipy.optimize import minimize
 
+from beadpack.core.validate import check_int, check_range
+from beadpack.engine.geometry import min_image, minimum_image, pair_sums
+from beadpack.engine.hertz import hertz_force_1
 from beadpack.engine.neighbours import build_pairs, remap_history
 from beadpack.engine.state import Packing
 
@@ -34,12 +38,9 @@ def _hertz_pairs(pos, radius, L, pair_i, pair_j, e_tilde, out):
     for k in nb.prange(m):
         i = pair_i[k]
         j = pair_j[k]
-        dx = pos[j, 0] - pos[i, 0]
-        dy = pos[j, 1] - pos[i, 1]
-        dz = pos[j, 2] - pos[i, 2]
-        dx -= L[0] * np.rint(dx / L[0])
-        dy -= L[1] * np.rint(dy / L[1])
-        dz -= L[2] * np.rint(dz / L[2])
+        dx = min_image(pos[j, 0] - pos[i, 0], L[0])
+        dy = min_image(pos[j, 1] - pos[i, 1], L[1])
+        dz = min_image(pos[j, 2] - pos[i, 2], L[2])
         rs = radius[i] + radius[j]
         d2 = dx * dx + dy * dy + dz * dz
         if d2 >= rs * rs:
@@ -48,8 +49,7 @@ def _hertz_pairs(pos, radius, L, pair_i, pair_j, e_tilde, out):
             continue
         d = math.sqrt(d2)
         h = rs - d
-        rstar = radius[i] * radius[j] / rs
-        nf = (2.0 / 3.0) * e_tilde * math.sqrt(rstar * h) * h
+        nf = hertz_force_1(h, radius[i] * radius[j] / rs, e_tilde)
         out[k, 0] = 0.4 * nf * h
         s = nf / d
         out[k, 1] = s * dx
@@ -89,8 +89,7 @@ class _Enthalpy:
         self.evals += 1
         pos, L = self.unpack(x)
         # rebuild when a grain may have crossed the skin (non-affine motion + strain)
-        ds = pos / L - self.ref_pos / self.ref_L
-        ds -= np.rint(ds)
+        ds = minimum_image(pos / L - self.ref_pos / self.ref_L, 1.0)
         dmax = float(np.sqrt(((ds * L) ** 2).sum(axis=1).max()))
         strain = float(np.abs(L / self.ref_L - 1).max())
         if 2 * dmax + 2 * strain * (self.a + self.skin) > self.skin:
@@ -98,16 +97,30 @@ class _Enthalpy:
         _hertz_pairs(pos, self.p.radius, L, self.pi, self.pj, self.et, self.out)
         vol = float(np.prod(L))
         energy = float(self.out[:, 0].sum()) + self.P * vol
-        f = np.zeros((self.n, 3))
-        for c in range(3):
-            col = self.out[:, 1 + c]
-            f[:, c] = np.bincount(self.pj, col, self.n) - np.bincount(self.pi, col, self.n)
+        f = pair_sums(self.pi, self.pj, self.out[:, 1:4], self.n)
         virial = self.out[:, 4:7].sum(axis=0)
         g = np.empty(3 * self.n + 3)
         g[: 3 * self.n] = (-f * (self.a * L / self.L_ref)).ravel()
         # dH/d(n ln L_a) = (Ω (P − σ_aa)) / n
         g[3 * self.n :] = (vol * self.P - virial) / self.n
         return energy, g
+
+
+@dataclass
+class MinimizeReport:
+    """What :func:`minimize_enthalpy` did: L-BFGS iterations and energy evaluations, whether it met its
+    gradient tolerance, its message, and the largest remaining gradients in the units of the equilibrium
+    criteria (force / (a²P), cell stress error / P)."""
+
+    iterations: int
+    evaluations: int
+    success: bool
+    message: str
+    max_grad_force: float
+    max_grad_cell: float
+
+    def to_dict(self) -> dict:
+        return asdict(self)
 
 
 def minimize_enthalpy(
@@ -118,7 +131,7 @@ def minimize_enthalpy(
     stress_tol: float = 1e-4,
     max_iter: int = 20_000,
     skin: float | None = None,
-) -> dict:
+) -> MinimizeReport:
     """Relax a frictionless packing (in place) to an enthalpy minimum under isotropic ``pressure``.
 
     Stops when every net force is below ``0.5 force_tol · a²P`` and every
@@ -126,7 +139,11 @@ def minimize_enthalpy(
     equilibrium criteria, for margin).  Velocities and spins are zeroed and the
     Verlet list is rebuilt (tangential history is kept for the surviving pairs).
     """
-    skin = 0.1 * p.diameter if skin is None else skin
+    check_range("pressure", pressure, 0.0, math.inf, low_open=True)
+    check_range("force_tol", force_tol, 0.0, math.inf, low_open=True)
+    check_range("stress_tol", stress_tol, 0.0, math.inf, low_open=True)
+    check_int("max_iter", max_iter, 1)
+    skin = 0.1 * p.diameter if skin is None else check_range("skin", skin, 0.0, math.inf, low_open=True)
     fun = _Enthalpy(p, pressure, skin)
     n = p.n
     a = p.diameter
@@ -155,13 +172,14 @@ def minimize_enthalpy(
     p.nbr_pos = p.pos.copy()
     p.nbr_L = p.L.copy()
     p.skin = p.skin if p.skin > 0 else skin
+    p.integrator = None  # the cell moved: the next Simulation re-evaluates its parameters
     p.cell_gain = None
     g = np.abs(res.jac)
-    return {
-        "iterations": int(res.nit),
-        "evaluations": int(fun.evals),
-        "success": bool(res.success),
-        "message": str(res.message),
-        "max_grad_force": float(g[: 3 * n].max()) / (a * a * pressure * a),
-        "max_grad_cell": float(g[3 * n :].max()) * n / (pressure * float(np.prod(p.L))),
-    }
+    return MinimizeReport(
+        iterations=int(res.nit),
+        evaluations=int(fun.evals),
+        success=bool(res.success),
+        message=str(res.message),
+        max_grad_force=float(g[: 3 * n].max()) / (a * a * pressure * a),
+        max_grad_cell=float(g[3 * n :].max()) * n / (pressure * float(np.prod(p.L))),
+    )

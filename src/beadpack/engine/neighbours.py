@@ -9,13 +9,25 @@ history survives rebuilds exactly.
 The list holds every pair closer than ``R_i + R_j + skin``.  It must be rebuilt
 once a grain may have moved by more than half the skin, counting the affine
 motion of the cell since the build (checked after every step by
-:func:`beadpack.dynamics.advance_steps`).
+:func:`beadpack.engine.dynamics.advance_steps`).
+
+The cell grid has cells at least as wide as the largest cutoff, and at most
+:data:`MAX_CELLS_PER_GRAIN` cells per grain (a dilute gas or a huge box gets
+wider cells); the list does not depend on the grid, since it is sorted by key.
 """
 
 from __future__ import annotations
 
+import math
+
 import numba as nb
 import numpy as np
+
+from beadpack.core.errors import ParameterError
+from beadpack.engine.geometry import min_image
+
+#: the most cells of the neighbour grid per grain (denser packings have about one cell per grain)
+MAX_CELLS_PER_GRAIN = 8
 
 
 @nb.njit(cache=True)
@@ -84,12 +96,9 @@ def _build_pairs(pos, radius, L, cutoff_extra, ncell):
                                     bstart = a + 1
                                 for b in range(bstart, counts[e + 1]):
                                     q = order[b]
-                                    dx = pos[q, 0] - pos[p, 0]
-                                    dy = pos[q, 1] - pos[p, 1]
-                                    dz = pos[q, 2] - pos[p, 2]
-                                    dx -= L[0] * np.rint(dx / L[0])
-                                    dy -= L[1] * np.rint(dy / L[1])
-                                    dz -= L[2] * np.rint(dz / L[2])
+                                    dx = min_image(pos[q, 0] - pos[p, 0], L[0])
+                                    dy = min_image(pos[q, 1] - pos[p, 1], L[1])
+                                    dz = min_image(pos[q, 2] - pos[p, 2], L[2])
                                     rc = radius[p] + radius[q] + cutoff_extra
                                     if dx * dx + dy * dy + dz * dz < rc * rc:
                                         if m >= cap:
@@ -113,16 +122,37 @@ def _build_pairs(pos, radius, L, cutoff_extra, ncell):
     return pi[:m][idx].copy(), pj[:m][idx].copy()
 
 
+def cell_grid(L: np.ndarray, width: float, n: int) -> np.ndarray:
+    """Cells per axis of the neighbour grid: cells at least ``width`` wide, at most
+    ``MAX_CELLS_PER_GRAIN · n`` of them (at least 27), so that a huge box needs no huge grid."""
+    nc = np.maximum(np.floor(np.asarray(L, dtype=np.float64) / width), 1.0)
+    cap = max(MAX_CELLS_PER_GRAIN * int(n), 27)
+    total = float(np.prod(nc))
+    if total > cap:
+        # shrink every axis by the same factor, then the largest until the grid fits
+        nc = np.maximum(np.floor(nc / (total / cap) ** (1.0 / 3.0)), 1.0)
+        while float(np.prod(nc)) > cap:
+            a = int(np.argmax(nc))
+            nc[a] = max(math.floor(0.5 * nc[a]), 1.0)
+    return nc.astype(np.int64)
+
+
 def build_pairs(pos: np.ndarray, radius: np.ndarray, L: np.ndarray, skin: float):
-    """All pairs with centre distance < R_i + R_j + skin, sorted by key."""
+    """All pairs with centre distance < R_i + R_j + skin, sorted by key.
+
+    ``pos`` must lie in the cell [0, L] (a wrapped state, as :func:`beadpack.engine.geometry.min_image`
+    assumes).
+    """
+    L = np.asarray(L, dtype=np.float64)
+    if not np.isfinite(L).all() or not np.all(L > 0):
+        raise ParameterError(f"cell lengths L = {L.tolist()} must be finite and > 0")
     rmax = float(radius.max())
     width = 2.0 * rmax + skin
-    ncell = np.maximum(np.floor(L / width), 1).astype(np.int64)
     if np.any(L < 2.0 * width):
         # minimum image is only valid while the cutoff is below half the cell
         if np.any(L <= 2.0 * (2.0 * rmax + skin)):
             raise ValueError(f"cell lengths {L.tolist()} are too small for diameter {2 * rmax:g} plus skin {skin:g}")
-    return _build_pairs(pos, radius, L, skin, ncell)
+    return _build_pairs(pos, radius, L, skin, cell_grid(L, width, pos.shape[0]))
 
 
 def remap_history(old_i, old_j, old_tang, old_hprev, new_i, new_j, n):
@@ -143,7 +173,7 @@ def traversal_order(h_prev: np.ndarray, nblock: int) -> np.ndarray:
     """Order in which the pair kernel visits a key-sorted list: touching pairs first.
 
     The list is cut into ``nblock`` key-ordered blocks (one per thread chunk,
-    :func:`beadpack.contact.chunk_bounds`); inside each block the pairs in
+    :func:`beadpack.engine.pair_kernel.chunk_bounds`); inside each block the pairs in
     contact (``h_prev > 0``) come first, each group still in key order.  The
     kernel's "in contact?" branch is then predictable, which makes a step
     about 13 % faster than in key order, where a third of the pairs, at random, are not in

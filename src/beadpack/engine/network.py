@@ -1,11 +1,29 @@
-"""TODO docstring (analysis)."""
+"""The contact network of a state, computed once and passed on (paper I, §II C of paper III).
+
+:class:`ContactNetwork` holds what every later stage derives from the contacts of one
+:class:`~beadpack.engine.state.Packing`: the contacts themselves (``Packing.contacts()``), the
+force-carrying ones (``N > force_tol``), the rattler mask (found iteratively, :func:`rattlers`),
+the backbone contacts between two non-rattlers, each grain's backbone contact count, the backbone
+grains and their local numbering, and the divalent grains (exactly 2 backbone contacts: the
+floppy rotations of the stiffness matrix, paper III App. B, and the x₂ of eq. 20).  Build it
+with :meth:`ContactNetwork.of` and hand it to ``analyse``, ``state_statistics``, ``estimates``,
+``assemble``, ``equilibrium_imbalance`` and ``moduli`` (their ``network=`` argument), so that the
+contacts and the rattlers of a state are found once.
+
+Also here, as functions of a :class:`~beadpack.engine.state.Contacts` record: the rattler and
+backbone rules, the contact stress Σ f⊗r/Ω (eq. 1 without the kinetic term), and the friction
+mobilization |T|/(μN) with its statistics (§II C, App. A); :func:`mobilized_fraction` is the one
+definition of the mobilized fraction.
+"""
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
+from beadpack.core.errors import ParameterError
 from beadpack.core.validate import check_range
 from beadpack.engine.state import Contacts, Packing
 
@@ -56,6 +74,130 @@ def is_frictional(packing: Packing) -> bool:
 def contact_counts(contacts: Contacts, n: int) -> np.ndarray:
     """Number of contacts of each grain (int array of length n)."""
     return np.bincount(contacts.i, minlength=n) + np.bincount(contacts.j, minlength=n)
+
+
+def contact_stress(contacts: Contacts, volume: float) -> np.ndarray:
+    """Contact part of the stress, eq. (1): σ = (1/Ω) Σ_c f_c ⊗ r_c (3×3, Pa, compression positive).
+
+    ``Packing.stress()`` adds the kinetic term Σ m v⊗v/Ω; in an equilibrated state it is nil.
+    """
+    return np.einsum("ka,kb->ab", contacts.force, contacts.branch) / volume
+
+
+# ---------------------------------------------------------------------------
+# the network of one state
+# ---------------------------------------------------------------------------
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.asarray(a)
+    a.flags.writeable = False
+    return a
+
+
+def _frozen_contacts(c: Contacts) -> Contacts:
+    for k in c.__dataclass_fields__:
+        _frozen(getattr(c, k))
+    return c
+
+
+@dataclass(frozen=True, eq=False)
+class ContactNetwork:
+    """The contacts, rattlers and backbone of one state, built once by :meth:`of` (arrays read-only).
+
+    ``n`` grains; ``frictional``: the rattler rule used (a grain needs 2 force-carrying contacts,
+    4 without friction); ``force_tol`` (N): contacts with ``N <= force_tol`` carry no force;
+    ``contacts``: every contact with N > 0 (``Packing.contacts()``: the stress and the
+    equilibrium use these); ``carrying``: those with N > force_tol (the same object when
+    force_tol = 0); ``rattlers``: (n,) bool mask; ``backbone``: carrying contacts between two
+    non-rattlers; ``counts``: (n,) backbone contacts of each grain (0 for a rattler);
+    ``grains``: packing indices of the non-rattlers, ascending; ``grain_index``: (n,) packing
+    index → position in ``grains`` (-1 for a rattler).
+    """
+
+    n: int
+    frictional: bool
+    force_tol: float
+    contacts: Contacts
+    carrying: Contacts
+    rattlers: np.ndarray
+    backbone: Contacts
+    counts: np.ndarray
+    grains: np.ndarray
+    grain_index: np.ndarray
+
+    @classmethod
+    def of(cls, packing: Packing, *, frictional: bool | None = None, force_tol: float = 0.0) -> ContactNetwork:
+        """The network of ``packing``: one ``Packing.contacts()`` call and one rattler search.
+
+        ``frictional`` defaults to the packing's law (μ > 0, :func:`is_frictional`); the moduli
+        pass ``not frictionless`` (A00 uses the frictionless rule on a frictional state).
+        """
+        if frictional is not None and not isinstance(frictional, (bool, np.bool_)):
+            raise ParameterError(f"frictional = {frictional!r} must be true, false or None")
+        force_tol = check_range("force_tol", force_tol, 0.0, math.inf)
+        fr = is_frictional(packing) if frictional is None else bool(frictional)
+        n = packing.n
+        allc = packing.contacts()
+        carrying = allc if force_tol == 0.0 else allc.subset(allc.N > force_tol)
+        ratt = rattlers(carrying, n, frictional=fr, force_tol=force_tol)
+        back = backbone_contacts(carrying, ratt, force_tol=force_tol)
+        grains = np.flatnonzero(~ratt)
+        gidx = -np.ones(n, np.int64)
+        gidx[grains] = np.arange(grains.size)
+        for c in (allc, carrying, back):
+            _frozen_contacts(c)
+        return cls(
+            n=n,
+            frictional=fr,
+            force_tol=force_tol,
+            contacts=allc,
+            carrying=carrying,
+            rattlers=_frozen(ratt),
+            backbone=back,
+            counts=_frozen(contact_counts(back, n)),
+            grains=_frozen(grains),
+            grain_index=_frozen(gidx),
+        )
+
+    @property
+    def n_rattlers(self) -> int:
+        return int(self.n - self.grains.size)
+
+    @property
+    def n_backbone(self) -> int:
+        """Number of non-rattler grains."""
+        return int(self.grains.size)
+
+    @property
+    def divalent(self) -> np.ndarray:
+        """Packing indices of the grains with exactly 2 backbone contacts (ascending).
+
+        With friction each has one floppy mode, the rotation about the line through its two
+        contact points, which the stiffness matrix removes (App. B); their fraction is x₂ (eq. 20).
+        """
+        return np.flatnonzero(self.counts == 2)
+
+    def check(self, packing: Packing, *, frictional: bool | None = None, name: str = "network") -> ContactNetwork:
+        """``self`` if it can be the network of ``packing`` (same grain count, and rattler rule when given)."""
+        if self.n != packing.n:
+            raise ParameterError(f"{name} has {self.n} grains but the packing has {packing.n}: not its network")
+        if frictional is not None and bool(frictional) != self.frictional:
+            want = "frictional (< 2 contacts)" if frictional else "frictionless (< 4 contacts)"
+            raise ParameterError(
+                f"{name} was built with frictional = {self.frictional}; this computation needs the {want} "
+                f"rattler rule: build it with ContactNetwork.of(packing, frictional={bool(frictional)})"
+            )
+        return self
+
+
+def network_of(packing: Packing, network: ContactNetwork | None, *, frictional: bool | None = None) -> ContactNetwork:
+    """``network`` checked against ``packing`` (see :meth:`ContactNetwork.check`), or a new one built from it."""
+    if network is None:
+        return ContactNetwork.of(packing, frictional=frictional)
+    if not isinstance(network, ContactNetwork):
+        raise ParameterError(f"network = {network!r} is not a ContactNetwork (build one with ContactNetwork.of)")
+    return network.check(packing, frictional=frictional)
 
 
 # ---------------------------------------------------------------------------

@@ -19,22 +19,90 @@ exerts on j is ``F = N n + T``; grain j receives ``+F``, grain i ``-F``.
 * Normal viscous damping, a fraction ``zeta`` of critical for the pair's
   reduced mass: ``N_visc = -zeta * 2 sqrt(m* K_N) dh/dt`` ... added to the
   elastic part, and the total normal force is clipped at 0 (no attraction).
+
+The kernels take a few typed records (named tuples, which numba compiles as structs): :class:`Grains`
+(per-grain arrays), :class:`PairList` (the Verlet list, its contact history and its build reference),
+:class:`ContactParams` (the law's constants) and :class:`Buffers` (per-chunk scratch of the time loop).
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
 
-# ---------------------------------------------------------------------------
-# the pair kernel
-# ---------------------------------------------------------------------------
-
+from beadpack.core.material import Material
+from beadpack.engine.contact_law import ContactLaw, mu_code
+from beadpack.engine.geometry import min_image
+from beadpack.engine.hertz import hertz_force_from_stiffness_1, hertz_stiffness_1
 
 #: number of columns of the per-pair output buffer of :func:`pair_forces`
 NCOL = 15
+
+
+# ---------------------------------------------------------------------------
+# the kernels' records
+# ---------------------------------------------------------------------------
+
+
+class Grains(NamedTuple):
+    """Per-grain arrays (SI), one row per grain; the kernels update ``pos``, ``vel``, ``omega``,
+    ``force`` and ``torque`` in place."""
+
+    pos: np.ndarray  # (n, 3) positions in [0, L)
+    vel: np.ndarray  # (n, 3) velocities relative to the affine flow (eq. 8)
+    omega: np.ndarray  # (n, 3) angular velocities
+    radius: np.ndarray  # (n,)
+    mass: np.ndarray  # (n,)
+    inertia: np.ndarray  # (n,) moments of inertia
+    force: np.ndarray  # (n, 3) net force of the last step
+    torque: np.ndarray  # (n, 3) net torque of the last step
+
+
+class PairList(NamedTuple):
+    """The Verlet list with its per-pair history (updated in place) and the reference of its build."""
+
+    i: np.ndarray  # (m,) int32, i < j
+    j: np.ndarray  # (m,) int32
+    active: np.ndarray  # (m,) int8: 0 = the pair is left out (a restricted contact set)
+    tang: np.ndarray  # (m, 3) stored tangential force
+    h_prev: np.ndarray  # (m,) overlap at the last update (0: not in contact)
+    bounds: np.ndarray  # (nchunk + 1,) int64 pair chunks of the time loop (:func:`chunk_bounds`)
+    ref_pos: np.ndarray  # (n, 3) positions at the build
+    ref_L: np.ndarray  # (3,) cell at the build
+    skin: float  # the list holds every pair closer than R_i + R_j + skin
+
+
+class ContactParams(NamedTuple):
+    """Constants of the contact law as the kernels take them (:func:`contact_params`)."""
+
+    e_tilde: float  # Ẽ = E/(1−ν²)
+    alpha_t: float  # K_T/K_N (eq. 4)
+    mu: float  # friction coefficient, -1 for μ = ∞ (:func:`beadpack.engine.contact_law.mu_code`)
+    zeta: float  # normal damping, fraction of critical
+
+
+class Buffers(NamedTuple):
+    """Per-chunk scratch of the time loop; one chunk per thread, so no two threads write the same memory."""
+
+    acc: np.ndarray  # (nchunk * n, 6) force (0–2) and torque (3–5) blocks of the pair chunks, zero between steps
+    virial: np.ndarray  # (nchunk, 3) diagonal virial Σ F_α r_α of each pair chunk (eq. 1)
+    h_max: np.ndarray  # (nchunk,) largest overlap of each pair chunk
+    kin: np.ndarray  # (nchunk, 3) Σ m v_α² of each grain chunk
+    disp_max: np.ndarray  # (nchunk,) largest squared non-affine displacement since the build, per grain chunk
+    grain_bounds: np.ndarray  # (nchunk + 1,) int64 grain chunks
+
+
+def contact_params(material: Material, law: ContactLaw) -> ContactParams:
+    """The kernels' view of a material and a contact law."""
+    return ContactParams(float(material.E_tilde), float(material.alpha_T), mu_code(law.mu), float(law.zeta))
+
+
+# ---------------------------------------------------------------------------
+# the pair kernel
+# ---------------------------------------------------------------------------
 
 
 @nb.njit(cache=True, fastmath=False, inline="always")
@@ -43,42 +111,33 @@ def _cross(a0, a1, a2, b0, b1, b2):
 
 
 @nb.njit(cache=True, fastmath=True, inline="always")
-def _min_image(d, length):
-    """Minimum image of a coordinate difference by one shift.
-
-    Positions stay in [0, L) (:func:`beadpack.dynamics.integrate_particles`
-    wraps them), so |d| < L; predictable branches beat ``rint`` here.
-    """
-    if d > 0.5 * length:
-        return d - length
-    if d < -0.5 * length:
-        return d + length
-    return d
-
-
-@nb.njit(cache=True, fastmath=True, inline="always")
 def _branch(xi, yi, zi, xj, yj, zj, Lx, Ly, Lz):
     """Branch vector from i to j (minimum image) and its squared length; scalars only."""
-    dx = _min_image(xj - xi, Lx)
-    dy = _min_image(yj - yi, Ly)
-    dz = _min_image(zj - zi, Lz)
+    dx = min_image(xj - xi, Lx)
+    dy = min_image(yj - yi, Ly)
+    dz = min_image(zj - zi, Lz)
     return dx, dy, dz, dx * dx + dy * dy + dz * dz
 
 
 @nb.njit(cache=True, fastmath=True, inline="always")
-def _contact_law(dx, dy, dz, d2, ri, rj, mi, mj, dvx, dvy, dvz, wix, wiy, wiz, wjx, wjy, wjz, tx, ty, tz, hp,
-                 ex, ey, ez, e_tilde, alpha_t, mu, zeta, dt):  # fmt: skip
-    """The contact law of one touching pair (module docstring); scalars only.
+def _contact_law(b, ri, rj, mi, mj, dv, wi, wj, t, hp, e, law, dt):
+    """The contact law of one touching pair (module docstring); scalars and tuples of scalars only.
 
-    ``(dx, dy, dz)`` is the branch vector from i to j with ``d2`` its square,
-    ``dv = v_j - v_i``, ``w`` the spins, ``(tx, ty, tz)`` and ``hp`` the stored
-    tangential force and overlap (``hp = 0``: a new contact).  Returns
-    ``(fx, fy, fz, qx, qy, qz, li, lj, n_tot, n_el, h, tx, ty, tz)``: the force
-    on j, ``q = n x T`` (the torques are ``-li q`` on i and ``-lj q`` on j),
-    the lever arms, the total and elastic normal force, the overlap and the
-    new tangential force.  Taking no arrays keeps reference counting out of
+    ``b = (dx, dy, dz, d2)`` is the branch vector from i to j and its square, ``dv = v_j - v_i``,
+    ``wi``, ``wj`` the spins, ``t`` and ``hp`` the stored tangential force and overlap (``hp = 0``: a
+    new contact), ``e`` the strain rate of the cell, ``law`` a :class:`ContactParams`.  Returns
+    ``(fx, fy, fz, qx, qy, qz, li, lj, n_tot, n_el, h, tx, ty, tz)``: the force on j, ``q = n x T``
+    (the torques are ``-li q`` on i and ``-lj q`` on j), the lever arms, the total and elastic normal
+    force, the overlap and the new tangential force.  Taking no arrays keeps reference counting out of
     the pair loop.
     """
+    dx, dy, dz, d2 = b
+    dvx, dvy, dvz = dv
+    wix, wiy, wiz = wi
+    wjx, wjy, wjz = wj
+    tx, ty, tz = t
+    ex, ey, ez = e
+    e_tilde, alpha_t, mu, zeta = law
     rs = ri + rj
     d = math.sqrt(d2)
     inv = 1.0 / d
@@ -87,9 +146,8 @@ def _contact_law(dx, dy, dz, d2, ri, rj, mi, mj, dvx, dvy, dvz, wix, wiy, wiz, w
     ny = dy * inv
     nz = dz * inv
     h = rs - d
-    sq = math.sqrt(ri * rj * irs * h)
-    kn = e_tilde * sq
-    n_el = (2.0 / 3.0) * kn * h
+    kn = hertz_stiffness_1(h, ri * rj * irs, e_tilde)
+    n_el = hertz_force_from_stiffness_1(kn, h)
     # lever arms that sum to |r_ij|: a rigid rotation of the pair then gives
     # no relative motion of the contact points (objectivity)
     li = ri * d * irs
@@ -173,52 +231,18 @@ def _contact_law(dx, dy, dz, d2, ri, rj, mi, mj, dvx, dvy, dvz, wix, wiy, wiz, w
     return (n_tot * nx + tx, n_tot * ny + ty, n_tot * nz + tz, qx, qy, qz, li, lj, n_tot, n_el, h, tx, ty, tz)
 
 
-@nb.njit(cache=True, parallel=True, fastmath=True)
-def pair_forces(
-    pos,
-    vel,
-    omega,
-    radius,
-    mass,
-    L,
-    strain_rate,
-    pair_i,
-    pair_j,
-    active,
-    tang,
-    h_prev,
-    out,
-    e_tilde,
-    alpha_t,
-    mu,
-    zeta,
-    dt,
-    update_history,
-):
-    """Per-pair table of the forces of every pair in the Verlet list (diagnostics and tests).
-
-    ``pos`` real positions in the cell ``[0, L)``; ``vel`` fluctuating
-    velocities (relative to the affine flow ``-strain_rate * x``, with
-    ``strain_rate = -dL/dt / L`` per axis, shrinking positive as in §II B).
-    ``tang[k]`` the stored tangential force (global frame), ``h_prev[k]`` the
-    overlap at the previous update (0 if not in contact).
-
-    ``out[k]`` receives ``(F_x, F_y, F_z, tau_i, tau_j)`` as 9 numbers:
-    the force on j (i gets minus that), the torque on i (3) and on j (3).
-    Columns 9, 10 hold N (total, ≥ 0) and the elastic N; column 11 the overlap;
-    columns 12–14 the diagonal virial F_α r_α of eq. (1).
-    ``mu < 0`` encodes infinite friction.  The time loop uses
-    :func:`pair_forces_accumulate`, which applies the same law.
-    """
-    m = pair_i.shape[0]
+@nb.njit(cache=True, fastmath=True)
+def _table_chunk(lo, hi, grains, pairs, L, e, law, dt, out, update_history):
+    """:func:`pair_forces` for the pairs ``lo:hi``; serial."""
+    pos, vel, omega, radius, mass = grains.pos, grains.vel, grains.omega, grains.radius, grains.mass
+    pair_i, pair_j, active, tang, h_prev = pairs.i, pairs.j, pairs.active, pairs.tang, pairs.h_prev
     Lx, Ly, Lz = L[0], L[1], L[2]
-    ex, ey, ez = strain_rate[0], strain_rate[1], strain_rate[2]
-    for k in nb.prange(m):
+    for k in range(lo, hi):
         i = pair_i[k]
         j = pair_j[k]
-        dx, dy, dz, d2 = _branch(pos[i, 0], pos[i, 1], pos[i, 2], pos[j, 0], pos[j, 1], pos[j, 2], Lx, Ly, Lz)
+        b = _branch(pos[i, 0], pos[i, 1], pos[i, 2], pos[j, 0], pos[j, 1], pos[j, 2], Lx, Ly, Lz)
         rs = radius[i] + radius[j]
-        if d2 >= rs * rs or active[k] == 0:
+        if b[3] >= rs * rs or active[k] == 0:
             for col in range(NCOL):
                 out[k, col] = 0.0
             if update_history:
@@ -228,9 +252,10 @@ def pair_forces(
                 h_prev[k] = 0.0
             continue
         fx, fy, fz, qx, qy, qz, li, lj, n_tot, n_el, h, tx, ty, tz = _contact_law(
-            dx, dy, dz, d2, radius[i], radius[j], mass[i], mass[j], vel[j, 0] - vel[i, 0], vel[j, 1] - vel[i, 1],
-            vel[j, 2] - vel[i, 2], omega[i, 0], omega[i, 1], omega[i, 2], omega[j, 0], omega[j, 1], omega[j, 2],
-            tang[k, 0], tang[k, 1], tang[k, 2], h_prev[k], ex, ey, ez, e_tilde, alpha_t, mu, zeta, dt,
+            b, radius[i], radius[j], mass[i], mass[j],
+            (vel[j, 0] - vel[i, 0], vel[j, 1] - vel[i, 1], vel[j, 2] - vel[i, 2]),
+            (omega[i, 0], omega[i, 1], omega[i, 2]), (omega[j, 0], omega[j, 1], omega[j, 2]),
+            (tang[k, 0], tang[k, 1], tang[k, 2]), h_prev[k], e, law, dt,
         )  # fmt: skip
         if update_history:
             tang[k, 0] = tx
@@ -249,84 +274,116 @@ def pair_forces(
         out[k, 9] = n_tot
         out[k, 10] = n_el
         out[k, 11] = h
-        out[k, 12] = fx * dx
-        out[k, 13] = fy * dy
-        out[k, 14] = fz * dz
+        out[k, 12] = fx * b[0]
+        out[k, 13] = fy * b[1]
+        out[k, 14] = fz * b[2]
 
 
-@nb.njit(cache=True, parallel=True, fastmath=True, error_model="numpy")
-def pair_forces_accumulate(
-    pos, vel, omega, radius, mass, L, strain_rate, pair_i, pair_j, active, tang, h_prev, bounds, acc, virial, h_max,
-    e_tilde, alpha_t, mu, zeta, dt,
-):  # fmt: skip
-    """The time loop's pair kernel: forces and torques summed per grain, race-free.
+@nb.njit(cache=True, parallel=True)
+def pair_forces(grains, pairs, L, strain_rate, law, dt, out, update_history):
+    """Per-pair table of the forces of every pair in the Verlet list (diagnostics and tests).
 
-    The pair list is cut into ``len(bounds) - 1`` fixed chunks; chunk ``c``
-    adds the forces of its pairs into its own block ``acc[c*n:(c+1)*n]``
-    (columns: force 0–2, torque 3–5; the blocks must be zero on entry, as
-    :func:`beadpack.dynamics.integrate_particles` leaves them), its part of the diagonal virial of
-    eq. (1) into ``virial[c]`` and its largest overlap into ``h_max[c]``.
-    No two chunks write the same memory, so there are no atomics and, for a
-    given chunk count, the sums are bit-for-bit reproducible.  The history is
-    always updated.
+    ``grains`` (:class:`Grains`): real positions in the cell ``[0, L)``, fluctuating velocities (relative
+    to the affine flow ``-strain_rate * x``, with ``strain_rate = -dL/dt / L`` per axis, shrinking positive
+    as in §II B).  ``pairs`` (:class:`PairList`): ``tang[k]`` the stored tangential force (global frame),
+    ``h_prev[k]`` the overlap at the previous update (0 if not in contact); both are updated only if
+    ``update_history``.  ``law`` a :class:`ContactParams`, ``dt`` the time step.
+
+    ``out[k]`` receives ``(F_x, F_y, F_z, tau_i, tau_j)`` as 9 numbers:
+    the force on j (i gets minus that), the torque on i (3) and on j (3).
+    Columns 9, 10 hold N (total, ≥ 0) and the elastic N; column 11 the overlap;
+    columns 12–14 the diagonal virial F_α r_α of eq. (1).
+    The time loop uses :func:`pair_forces_accumulate`, which applies the same law.
+    The pairs are processed in the chunks ``pairs.bounds``, each by a serial function (see
+    :func:`pair_forces_accumulate`).
     """
-    nchunk = bounds.shape[0] - 1
+    e = (strain_rate[0], strain_rate[1], strain_rate[2])
+    bounds = pairs.bounds
+    for c in nb.prange(bounds.shape[0] - 1):
+        _table_chunk(bounds[c], bounds[c + 1], grains, pairs, L, e, law, dt, out, update_history)
+
+
+@nb.njit(cache=True, fastmath=True, error_model="numpy")
+def _accumulate_chunk(c, grains, pairs, L, e, law, dt, buf):
+    """:func:`pair_forces_accumulate` for pair chunk ``c``; serial."""
+    pos, vel, omega, radius, mass = grains.pos, grains.vel, grains.omega, grains.radius, grains.mass
+    pair_i, pair_j, active, tang, h_prev = pairs.i, pairs.j, pairs.active, pairs.tang, pairs.h_prev
+    bounds = pairs.bounds
+    acc, virial, h_max = buf.acc, buf.virial, buf.h_max
     n = pos.shape[0]
     Lx, Ly, Lz = L[0], L[1], L[2]
-    ex, ey, ez = strain_rate[0], strain_rate[1], strain_rate[2]
-    for c in nb.prange(nchunk):
-        # unsigned indices spare numba's negative-index wraparound in the hot loop; the block
-        # arrives zeroed (the particle kernel clears each row as it gathers it)
-        off = np.uint64(c * n)
-        v0 = 0.0
-        v1 = 0.0
-        v2 = 0.0
-        hm = 0.0
-        for k in range(np.uint64(bounds[c]), np.uint64(bounds[c + 1])):
-            i = np.uint64(pair_i[k])
-            j = np.uint64(pair_j[k])
-            dx, dy, dz, d2 = _branch(pos[i, 0], pos[i, 1], pos[i, 2], pos[j, 0], pos[j, 1], pos[j, 2], Lx, Ly, Lz)
-            ri = radius[i]
-            rj = radius[j]
-            rs = ri + rj
-            if d2 >= rs * rs or active[k] == 0:
-                tang[k, 0] = 0.0
-                tang[k, 1] = 0.0
-                tang[k, 2] = 0.0
-                h_prev[k] = 0.0
-                continue
-            fx, fy, fz, qx, qy, qz, li, lj, n_tot, n_el, h, tx, ty, tz = _contact_law(
-                dx, dy, dz, d2, ri, rj, mass[i], mass[j], vel[j, 0] - vel[i, 0], vel[j, 1] - vel[i, 1],
-                vel[j, 2] - vel[i, 2], omega[i, 0], omega[i, 1], omega[i, 2], omega[j, 0], omega[j, 1], omega[j, 2],
-                tang[k, 0], tang[k, 1], tang[k, 2], h_prev[k], ex, ey, ez, e_tilde, alpha_t, mu, zeta, dt,
-            )  # fmt: skip
-            tang[k, 0] = tx
-            tang[k, 1] = ty
-            tang[k, 2] = tz
-            h_prev[k] = h
-            if h > hm:
-                hm = h
-            a = off + i
-            b = off + j
-            acc[a, 0] -= fx
-            acc[a, 1] -= fy
-            acc[a, 2] -= fz
-            acc[a, 3] -= li * qx
-            acc[a, 4] -= li * qy
-            acc[a, 5] -= li * qz
-            acc[b, 0] += fx
-            acc[b, 1] += fy
-            acc[b, 2] += fz
-            acc[b, 3] -= lj * qx
-            acc[b, 4] -= lj * qy
-            acc[b, 5] -= lj * qz
-            v0 += fx * dx
-            v1 += fy * dy
-            v2 += fz * dz
-        virial[c, 0] = v0
-        virial[c, 1] = v1
-        virial[c, 2] = v2
-        h_max[c] = hm
+    # unsigned indices spare numba's negative-index wraparound in the hot loop; the block
+    # arrives zeroed (the particle kernel clears each row as it gathers it)
+    off = np.uint64(c * n)
+    v0 = 0.0
+    v1 = 0.0
+    v2 = 0.0
+    hm = 0.0
+    for k in range(np.uint64(bounds[c]), np.uint64(bounds[c + 1])):
+        i = np.uint64(pair_i[k])
+        j = np.uint64(pair_j[k])
+        b = _branch(pos[i, 0], pos[i, 1], pos[i, 2], pos[j, 0], pos[j, 1], pos[j, 2], Lx, Ly, Lz)
+        ri = radius[i]
+        rj = radius[j]
+        rs = ri + rj
+        if b[3] >= rs * rs or active[k] == 0:
+            tang[k, 0] = 0.0
+            tang[k, 1] = 0.0
+            tang[k, 2] = 0.0
+            h_prev[k] = 0.0
+            continue
+        fx, fy, fz, qx, qy, qz, li, lj, n_tot, n_el, h, tx, ty, tz = _contact_law(
+            b, ri, rj, mass[i], mass[j],
+            (vel[j, 0] - vel[i, 0], vel[j, 1] - vel[i, 1], vel[j, 2] - vel[i, 2]),
+            (omega[i, 0], omega[i, 1], omega[i, 2]), (omega[j, 0], omega[j, 1], omega[j, 2]),
+            (tang[k, 0], tang[k, 1], tang[k, 2]), h_prev[k], e, law, dt,
+        )  # fmt: skip
+        tang[k, 0] = tx
+        tang[k, 1] = ty
+        tang[k, 2] = tz
+        h_prev[k] = h
+        if h > hm:
+            hm = h
+        a = off + i
+        q = off + j
+        acc[a, 0] -= fx
+        acc[a, 1] -= fy
+        acc[a, 2] -= fz
+        acc[a, 3] -= li * qx
+        acc[a, 4] -= li * qy
+        acc[a, 5] -= li * qz
+        acc[q, 0] += fx
+        acc[q, 1] += fy
+        acc[q, 2] += fz
+        acc[q, 3] -= lj * qx
+        acc[q, 4] -= lj * qy
+        acc[q, 5] -= lj * qz
+        v0 += fx * b[0]
+        v1 += fy * b[1]
+        v2 += fz * b[2]
+    virial[c, 0] = v0
+    virial[c, 1] = v1
+    virial[c, 2] = v2
+    h_max[c] = hm
+
+
+@nb.njit(cache=True, parallel=True)
+def pair_forces_accumulate(grains, pairs, L, strain_rate, law, dt, buf):
+    """The time loop's pair kernel: forces and torques summed per grain, race-free.
+
+    The pair list is cut into the fixed chunks ``pairs.bounds``; chunk ``c``
+    adds the forces of its pairs into its own block ``buf.acc[c*n:(c+1)*n]``
+    (columns: force 0–2, torque 3–5; the blocks must be zero on entry, as
+    :func:`beadpack.engine.dynamics.integrate_particles` leaves them), its part of the diagonal virial of
+    eq. (1) into ``buf.virial[c]`` and its largest overlap into ``buf.h_max[c]``.
+    No two chunks write the same memory, so there are no atomics and, for a
+    given chunk count, the sums are bit-for-bit reproducible.  The history is
+    always updated.  Each chunk is a call of a serial function: numba's parallel loops lose writes to
+    arrays held in a named tuple (numba issues 5872, 7135), a plain function does not.
+    """
+    e = (strain_rate[0], strain_rate[1], strain_rate[2])
+    for c in nb.prange(pairs.bounds.shape[0] - 1):
+        _accumulate_chunk(c, grains, pairs, L, e, law, dt, buf)
 
 
 def chunk_bounds(count: int, nchunk: int) -> np.ndarray:

@@ -3,7 +3,9 @@
 A packing is everything needed to continue a run bit for bit: grain positions,
 radii, velocities and spins, the cell and its rate, the Verlet pair list with the
 tangential contact history, the last forces, the material, the contact law, the
-seed and the step counter.  Every array is SI.
+seed, the step counter and the time step, and the Simulation's adaptive cell
+parameters (``integrator``: :class:`beadpack.engine.dynamics.IntegratorState` as
+plain data).  Every array is SI.
 
 Contacts are the pairs of the Verlet list that overlap (``overlap > 0``) and carry
 a non-zero normal force.  ``contacts()`` returns them as a :class:`Contacts`
@@ -19,6 +21,7 @@ import numpy as np
 
 from beadpack.core.material import GLASS, Material
 from beadpack.engine.contact_law import ContactLaw
+from beadpack.engine.geometry import minimum_image
 from beadpack.engine.hertz import hertz_force, hertz_stiffness
 
 
@@ -84,7 +87,11 @@ class Packing:
     step: int = 0
     time: float = 0.0
     dt: float = 0.0
-    # adaptive cell parameters of the integrator, [M_1..3, omega_1..3, rate cap]
+    # the Simulation's IntegratorState (beadpack.engine.dynamics) as plain data: the adaptive cell
+    # parameters an exact restart needs; None until a Simulation has run the packing
+    integrator: dict | None = None
+    # legacy: the same parameters in states saved before IntegratorState ([M_1..3, ω_1..3, ε̇_max], with
+    # meta["_cell_control"]); read once by Simulation, which then clears it
     cell_gain: np.ndarray | None = None
     meta: dict = field(default_factory=dict)
 
@@ -144,9 +151,8 @@ class Packing:
 
     # --------------------------------------------------------------- contacts
     def branch_vectors(self, i: np.ndarray, j: np.ndarray) -> np.ndarray:
-        d = self.pos[j] - self.pos[i]
-        d -= self.L * np.rint(d / self.L)
-        return d
+        """Vectors r_ij from the centres of grains ``i`` to the nearest images of grains ``j``."""
+        return minimum_image(self.pos[j] - self.pos[i], self.L)
 
     def contacts(self, include_zero_force: bool = False) -> Contacts:
         """Current contacts (pairs of the list that overlap).

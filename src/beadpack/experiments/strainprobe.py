@@ -8,6 +8,8 @@ other motion), then the grains relax at fixed cell until the force and torque
 criteria hold, with only the initial contacts active and no sliding (μ = ∞):
 that is exactly the problem the stiffness matrix linearises.  Steps of ``+Δε``
 and ``−Δε`` are averaged, which removes the second-order (Hertz) curvature.
+
+Both functions are measurements: they work on a copy and leave the packing unchanged.
 """
 
 from __future__ import annotations
@@ -16,8 +18,8 @@ import math
 
 import numpy as np
 
-from beadpack.core.errors import NotEquilibrated
-from beadpack.core.validate import check_range
+from beadpack.core.errors import NotEquilibrated, ParameterError
+from beadpack.core.validate import check_int, check_range
 from beadpack.engine.cell import CellControl
 from beadpack.engine.contact_law import ContactLaw
 from beadpack.engine.dynamics import Simulation
@@ -43,6 +45,12 @@ def strain_step_response(
 ) -> np.ndarray:
     """Stress change (Voigt, Pa) after a diagonal strain step ``strain`` (3,), contacts fixed, μ = ∞."""
     strain = np.asarray(strain, dtype=float)
+    if strain.shape != (3,) or not np.all(np.abs(strain) < 1.0):
+        raise ParameterError(f"strain = {strain.tolist()} must be 3 finite numbers in (-1, 1)")
+    ramp_steps = check_int("ramp_steps", ramp_steps, 1)
+    max_steps = check_int("max_steps", max_steps, 1)
+    check_range("force_tol", force_tol, 0.0, math.inf, low_open=True)
+    check_range("cundall", cundall, 0.0, 1.0, high_open=True)
     q = p.copy()
     q.law = ContactLaw(mu=math.inf, zeta=q.law.zeta)
     q.vel[:] = 0.0
@@ -63,7 +71,7 @@ def strain_step_response(
     sim.run(ramp_steps)
     ctl.strain_rate[:] = 0.0
     q.L_dot[:] = 0.0
-    rep = sim.relax(max_steps, check_every=200)
+    rep = sim.relax(max_steps, equilibrium_every=200)
     if not rep.converged:
         raise NotEquilibrated(
             f"strain step {strain.tolist()}: no equilibrium after {rep.steps} steps ({rep.equilibrium})"
@@ -88,6 +96,8 @@ def probe_stiffness(
     if amplitude is None:
         amplitude = 0.01 * float(np.mean(c.overlap)) / p.diameter
     check_range("amplitude", amplitude, 0.0, 0.01, low_open=True)
+    for k, d in enumerate(directions):
+        check_int(f"directions[{k}]", d, 0, 2)
     cols = {}
     for d in directions:
         e = np.zeros(3)

@@ -10,7 +10,7 @@ An isotropic equilibrated state under pressure P is compressed along axis 0
 
     q = E* ε₁,        ε_v = (1 − 2ν*) ε₁,
 
-E*, ν* from the stiffness matrix of the initial state (:func:`beadpack.elasticity.moduli`).
+E*, ν* from the stiffness matrix of the initial state (:func:`beadpack.elastic.moduli.moduli`).
 
 Protocol choices (ours, documented in docs/triaxial.md):
 
@@ -47,10 +47,13 @@ import pandas as pd
 
 from beadpack.core.errors import BeadpackError, NotEquilibrated, ParameterError
 from beadpack.core.validate import check_range
+from beadpack.elastic.estimates import estimates
+from beadpack.elastic.moduli import moduli as matrix_moduli
+from beadpack.elastic.options import StiffnessModel
 from beadpack.engine.cell import CellControl
 from beadpack.engine.dynamics import Simulation
 from beadpack.engine.equilibrium import EquilibriumCriteria, equilibrium_report
-from beadpack.engine.network import mobilized_fraction
+from beadpack.engine.network import ContactNetwork, mobilized_fraction
 from beadpack.engine.state import Packing
 from beadpack.experiments.triaxial_curves import (
     ELASTIC_TOLERANCE,
@@ -389,13 +392,12 @@ def _initial_moduli(packing: Packing, given, sliding: bool) -> tuple[float, floa
             Ea, na = _axis_moduli(np.asarray(d["C"], float))
             return Ea, na, float(d["E"]), float(d["nu"]), "given stiffness matrix", nan
         return float(d["E"]), float(d["nu"]), float(d["E"]), float(d["nu"]), "given", nan
+    network = ContactNetwork.of(packing)
     try:
-        from beadpack.elastic.moduli import moduli as compute_moduli
-
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            res = compute_moduli(packing)
-    except (ImportError, BeadpackError) as exc:  # pragma: no cover - depends on elasticity
+            res = matrix_moduli(packing, network=network)
+    except BeadpackError as exc:  # a state whose stiffness matrix has a mechanism
         warnings.warn(f"stiffness-matrix moduli unavailable ({exc}); using the initial slopes", stacklevel=3)
         return nan, nan, nan, nan, "initial slope", nan
     Ea, na = _axis_moduli(res.C)
@@ -404,7 +406,7 @@ def _initial_moduli(packing: Packing, given, sliding: bool) -> tuple[float, floa
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
-                E_sl = _axis_moduli(compute_moduli(packing, sliding=True).C)[0]
+                E_sl = _axis_moduli(matrix_moduli(packing, StiffnessModel(sliding=True), network=network).C)[0]
         except BeadpackError:  # pragma: no cover - a sliding set may leave a mechanism
             E_sl = nan
     return Ea, na, float(res.E), float(res.nu), "stiffness matrix", E_sl
@@ -467,7 +469,7 @@ def triaxial_test(
     to ``initial_network_strain`` (default ``max_strain``); ``isotropic``: also
     run the isotropic cycle P → 2P → P (:func:`isotropic_cycle`, Fig. 17) at
     ``isotropic_inertia``;
-    ``moduli``: E*, ν* as a :class:`~beadpack.elasticity.ModuliResult`, its
+    ``moduli``: E*, ν* as a :class:`~beadpack.elastic.moduli.ModuliResult`, its
     dict, or an ``(E, nu)`` pair (default: computed from the stiffness matrix).
     ``growth_time`` (τ_i units) is the ramp time constant, ``cell_inertia`` the
     lateral cell's inertia number, ``settle_time`` (τ_i) the zero-rate hold
@@ -641,14 +643,10 @@ def triaxial_test(
 def _bulk_of_state(packing: Packing) -> float:
     """B of the stiffness matrix; the effective-medium B^e (eq. 23) if that fails."""
     try:
-        from beadpack.elastic.moduli import moduli as compute_moduli
-
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            return float(compute_moduli(packing).B)
-    except (ImportError, BeadpackError):  # pragma: no cover - depends on elasticity
-        from beadpack.elastic.estimates import estimates
-
+            return float(matrix_moduli(packing).B)
+    except BeadpackError:  # a state whose stiffness matrix has a mechanism
         return float(estimates(packing).to_dict()["B_e"])
 
 

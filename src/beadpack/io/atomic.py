@@ -1,8 +1,13 @@
-"""TODO docstring (io)."""
+"""Atomic file writes (:func:`atomic_write` and its text/bytes/JSON helpers): a reader sees the old
+file or the complete new one, never a partial one, even if the writer is killed; and
+:func:`remove_stale_temporaries`, which clears the temporary files that killed writers leave.
+"""
 
 from __future__ import annotations
 
+import logging
 import os
+import re
 import secrets
 from collections.abc import Callable
 from pathlib import Path
@@ -11,6 +16,11 @@ from typing import Any
 from beadpack.core.records import to_json
 
 PathLike = str | os.PathLike
+
+logger = logging.getLogger(__name__)
+
+#: names of :func:`temporary_path`: ``<name>.tmp-<pid>-<8 hex digits>``
+TEMPORARY_NAME = re.compile(r".+\.tmp-(?P<pid>[0-9]+)-[0-9a-f]{8}")
 
 
 # ---------------------------------------------------------------------------
@@ -45,10 +55,55 @@ def temporary_path(path: PathLike) -> Path:
 
     ``<name>.tmp-<pid>-<random>`` in the same folder, so the final rename never
     crosses a file system and two writers (processes or threads) never collide.
-    Stale ones, left by a killed process, match the glob ``*.tmp-*``.
+    Stale ones, left by a killed process, match :data:`TEMPORARY_NAME` and are removed by
+    :func:`remove_stale_temporaries`.
     """
     p = Path(path)
     return p.with_name(f"{p.name}.tmp-{os.getpid()}-{secrets.token_hex(4)}")
+
+
+def _alive(pid: int) -> bool:
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, OSError):
+        return True  # exists (another user's) or cannot tell: keep its files
+    return True
+
+
+def remove_stale_temporaries(folder: PathLike, recursive: bool = True) -> int:
+    """Remove the temporary files of :func:`atomic_write` that killed writers left in ``folder``
+    (and its subfolders if ``recursive``); returns how many were removed.
+
+    Only regular files named like :func:`temporary_path` (:data:`TEMPORARY_NAME`) are touched,
+    and only those whose writer process is no longer alive on this machine, so a write in
+    progress (in this process or another) is never broken.  Writers on other machines sharing
+    the folder cannot be seen: call this only where no such writer runs, e.g. when a run starts
+    or resumes.  A missing ``folder`` has nothing to remove.
+    """
+    root = Path(folder)
+    if not root.is_dir():
+        return 0
+    removed = 0
+    for f in root.rglob("*.tmp-*") if recursive else root.glob("*.tmp-*"):
+        m = TEMPORARY_NAME.fullmatch(f.name)
+        if m is None or _alive(int(m["pid"])):
+            continue
+        try:
+            if not f.is_file() or f.is_symlink():
+                continue
+            f.unlink()
+        except FileNotFoundError:
+            continue  # removed meanwhile by another cleaner
+        except OSError as exc:
+            logger.warning("cannot remove the stale temporary file %s: %s", f, exc)
+            continue
+        removed += 1
+        logger.info("removed the stale temporary file %s", f)
+    return removed
 
 
 def atomic_write(path: PathLike, writer: Callable[[Path], Any]) -> Path:

@@ -1,4 +1,7 @@
-"""TODO docstring (io)."""
+"""GSD export for OVITO (:func:`export_gsd`, HOOMD schema, contacts as bonds with their forces) and
+the net elastic contact force on each grain that the GSD and VTK files show (:func:`net_contact_force`).
+Needs the optional ``gsd`` package (``pip install 'beadpack[export]'``).
+"""
 
 from __future__ import annotations
 
@@ -9,8 +12,10 @@ from pathlib import Path
 import numpy as np
 
 from beadpack.core.errors import ParameterError
+from beadpack.engine.geometry import net_force_torque
 from beadpack.engine.state import Packing
 from beadpack.io.atomic import PathLike, atomic_write
+from beadpack.io.validate import check_export_targets, validate_state
 
 # ---------------------------------------------------------------------------
 # visualisation exports
@@ -18,25 +23,19 @@ from beadpack.io.atomic import PathLike, atomic_write
 
 
 def net_contact_force(packing: Packing) -> np.ndarray:
-    """Resultant elastic contact force on each grain, (n, 3).
-
-    The force exerted by i on j is ``N n + T`` (state.Contacts): j receives it,
-    i its opposite.
-    """
-    c = packing.contacts()
-    F = c.force
-    out = np.zeros((packing.n, 3))
-    for a in range(3):
-        out[:, a] = np.bincount(c.j, F[:, a], packing.n) - np.bincount(c.i, F[:, a], packing.n)
-    return out
+    """Resultant elastic contact force on each grain, (n, 3): the force part of
+    :func:`beadpack.engine.geometry.net_force_torque` (j receives ``N n + T``, i its opposite)."""
+    return net_force_torque(packing.contacts(), packing.n)[0]
 
 
 def _require_gsd():
     try:
         import gsd.hoomd
     except ImportError:
-        raise ImportError(
-            "GSD export needs the 'gsd' package: install it with  pip install 'beadpack[export]'  (or pip install gsd)"
+        # ParameterError, as for the other optional extras (solver = 'cholmod' without scikit-sparse)
+        raise ParameterError(
+            "format = 'gsd' needs the 'gsd' package, which is not installed: "
+            "pip install 'beadpack[export]'  (or pip install gsd)"
         ) from None
     return gsd.hoomd
 
@@ -79,7 +78,14 @@ def _gsd_frame(packing: Packing, length_unit: float):
     return fr
 
 
-def export_gsd(packing: Packing | Sequence[Packing], path: PathLike, *, length_unit: float = 1.0) -> Path:
+def export_gsd(
+    packing: Packing | Sequence[Packing],
+    path: PathLike,
+    *,
+    length_unit: float = 1.0,
+    force: bool = False,
+    source: PathLike | None = None,
+) -> Path:
     """Write a GSD file (HOOMD schema) for OVITO: one frame per packing.
 
     Particles: ``position`` (box centred on the origin, HOOMD's convention),
@@ -91,7 +97,9 @@ def export_gsd(packing: Packing | Sequence[Packing], path: PathLike, *, length_u
     grains' net contact force and spin are ``particles/force`` and
     ``particles/omega``.  Lengths are divided by ``length_unit`` (1 = metres;
     pass the mean diameter to write in diameters).  Needs ``gsd``
-    (``pip install 'beadpack[export]'``).
+    (``pip install 'beadpack[export]'``); without it a :class:`~beadpack.core.errors.ParameterError`
+    says so.  An existing ``path`` is replaced only with ``force``, never when it is the ``source``
+    file; every packing is checked before anything is written.
     """
     from beadpack.core.validate import check_range
 
@@ -100,6 +108,8 @@ def export_gsd(packing: Packing | Sequence[Packing], path: PathLike, *, length_u
     if not packings:
         raise ParameterError("packing = [] is empty: export_gsd needs at least one Packing")
     hoomd = _require_gsd()
+    check_export_targets([path], force=force, source=source)
+    packings = [validate_state(p, f"packing {k} to write to {path}") for k, p in enumerate(packings)]
     frames = [_gsd_frame(p, length_unit) for p in packings]
 
     def writer(tmp: Path) -> None:

@@ -1,17 +1,10 @@
-"""State files and interop: exact HDF5 states, LAMMPS data files, GSD and VTK.
+"""The versioned HDF5 state file: :func:`save_packing` / :func:`load_packing` hold every field of a
+:class:`~beadpack.engine.state.Packing` bit for bit, including the tangential contact history, so a
+run continued from a saved state equals the uninterrupted run exactly; :func:`read_metadata` reads
+the header only.  Saves are atomic (:func:`~beadpack.io.atomic.atomic_write`); both directions go
+through :func:`~beadpack.io.validate.validate_state`.
 
-* :func:`save_packing` / :func:`load_packing`: a versioned HDF5 file that holds
-  every field of a :class:`~beadpack.state.Packing` bit for bit, including the
-  tangential contact history, so a run continued from a saved state equals the
-  uninterrupted run exactly.  Saves are atomic (:func:`atomic_write`).
-* :func:`export_lammps_data` / :func:`import_lammps_data`: LAMMPS data files,
-  ``atom_style sphere``, orthogonal periodic box, ``units si`` (or ``cgs``).
-* :func:`export_gsd`: HOOMD-schema GSD for OVITO, contacts as bonds with their
-  forces in ``log/bonds/*`` chunks (OVITO reads them as bond properties).
-* :func:`export_vtk`: legacy VTK for ParaView, grains as points and the contact
-  network as lines.
-
-The layout of each file is described in ``docs/file-format.md``.
+The layout is described in ``docs/file-format.md``.
 """
 
 from __future__ import annotations
@@ -24,12 +17,13 @@ from typing import Any
 
 import numpy as np
 
-from beadpack.core.errors import ParameterError, StateFileError
+from beadpack.core.errors import BeadpackError, ParameterError, StateFileError
 from beadpack.core.material import Material
 from beadpack.core.records import to_json
 from beadpack.engine.contact_law import ContactLaw
 from beadpack.engine.state import Packing
 from beadpack.io.atomic import PathLike, atomic_write
+from beadpack.io.validate import check_box, check_radius, validate_state
 
 #: value of the root ``format`` attribute of every beadpack state file
 FORMAT_NAME = "beadpack-state"
@@ -73,16 +67,34 @@ def _encode_scalar(value: Any) -> tuple[str, Any]:
 
 
 def _decode_scalar(kind: str, raw: Any) -> Any:
+    """The value of a scalar attribute saved as ``kind``; ValueError if ``raw`` is not of that kind
+    (a float where an integer belongs is refused, not truncated)."""
+    if isinstance(raw, np.ndarray) and raw.shape == ():
+        raw = raw[()]
+    is_int = isinstance(raw, int | np.integer) and not isinstance(raw, bool | np.bool_)
     if kind == "bool":
+        if not is_int or int(raw) not in (0, 1):
+            raise ValueError(f"expected 0 or 1, got {raw!r}")
         return bool(raw)
     if kind == "int":
+        if not is_int:
+            raise ValueError(f"expected an integer, got {raw!r}")
         return int(raw)
     if kind == "bigint":
-        return int(raw.decode() if isinstance(raw, bytes) else raw)
+        text = raw.decode() if isinstance(raw, bytes) else raw
+        if not isinstance(text, str) or not text.strip().lstrip("-").isdigit():
+            raise ValueError(f"expected a decimal integer, got {raw!r}")
+        return int(text)
     if kind == "float":
+        if not (is_int or isinstance(raw, float | np.floating)):
+            raise ValueError(f"expected a number, got {raw!r}")
         return float(raw)
     if kind == "str":
-        return raw.decode() if isinstance(raw, bytes) else str(raw)
+        if isinstance(raw, bytes):
+            return raw.decode()
+        if not isinstance(raw, str):
+            raise ValueError(f"expected text, got {raw!r}")
+        return raw
     raise ValueError(f"unknown scalar kind {kind!r}")
 
 
@@ -100,18 +112,20 @@ def _write_array(group, name: str, arr: np.ndarray) -> None:
 def save_packing(packing: Packing, path: PathLike, *, extra: dict | None = None) -> Path:
     """Save ``packing`` to a versioned HDF5 state file, atomically and exactly.
 
-    Every field of :class:`Packing` is stored: arrays with their dtype and
-    shape (``None`` stays ``None``), scalars with their type, the material and
-    contact law (``mu`` may be ``inf``) and ``meta`` as JSON.  ``extra`` is
-    provenance (e.g. the parameters of the run that made the state), stored as
-    JSON and returned by :func:`read_metadata`.  Returns the path.
+    Every field of :class:`Packing` is stored: arrays with their dtype and shape (``None`` stays
+    ``None``), scalars with their type, the material and contact law (``mu`` may be ``inf``) and
+    ``meta`` as JSON.  ``extra`` is provenance (e.g. the parameters of the run that made the
+    state), stored as JSON and returned by :func:`read_metadata`.  The packing is first checked by
+    :func:`~beadpack.io.validate.validate_state`, so a saved state always loads.  An existing
+    ``path`` is replaced (checkpoints overwrite themselves; the exporters of
+    :func:`~beadpack.io.convert.export_packing` refuse to).  Returns the path.
     """
     from beadpack.core.version import __version__
 
-    if not isinstance(packing, Packing):
-        raise ParameterError(f"packing must be a beadpack Packing, got {type(packing).__name__}")
-    extra_json = to_json({} if extra is None else extra, name="extra")
     path = Path(path)
+    # a state that load_packing would refuse is never written (a checkpoint must be resumable)
+    packing = validate_state(packing, f"packing to save to {path}")
+    extra_json = to_json({} if extra is None else extra, name="extra")
     h5py = _require_h5py()
 
     def writer(tmp: Path) -> None:
@@ -199,9 +213,12 @@ def _open_state(path: Path):
             raise StateFileError(
                 f"{path} has format_version {ver_int}, outside the supported range 1..{FORMAT_VERSION}"
             )
-    except BaseException:
+    except BeadpackError:
         f.close()
         raise
+    except Exception as exc:  # noqa: BLE001 - a header h5py cannot decode is a corrupt file
+        f.close()
+        raise StateFileError(f"{path} is corrupt: its header cannot be read ({type(exc).__name__}: {exc})") from None
     return f
 
 
@@ -213,6 +230,8 @@ def _manifest(f, path: Path) -> dict[str, str]:
         manifest = json.loads(raw)
     except (TypeError, ValueError) as exc:
         raise StateFileError(f"{path} is damaged: the 'fields' manifest is not valid JSON ({exc})") from None
+    if not isinstance(manifest, dict) or not all(isinstance(v, str) for v in manifest.values()):
+        raise StateFileError(f"{path} is damaged: the 'fields' manifest is not a mapping of field names to kinds")
     missing = [k for k in _V1_FIELDS if k not in manifest]
     if missing:
         raise StateFileError(f"{path} is incomplete: the fields manifest lacks {', '.join(missing)}")
@@ -230,65 +249,86 @@ def _json_attr(f, key: str, path: Path) -> Any:
 
 
 def load_packing(path: PathLike) -> Packing:
-    """Load a state written by :func:`save_packing`, exactly.
+    """Load a state written by :func:`save_packing`, exactly (a foreign float32 array comes back float64).
 
-    Raises :class:`~beadpack.errors.StateFileError` naming the file and the
+    Raises :class:`~beadpack.core.errors.StateFileError` naming the file and the
     problem if it is missing, not HDF5, truncated or corrupt, foreign (no or
-    another ``format`` attribute), of a newer format version, or incomplete.
+    another ``format`` attribute), of a newer format version, incomplete, or
+    not a sensible state (:func:`~beadpack.io.validate.validate_state`).
     """
     path = Path(path)
     with _open_state(path) as f:
-        manifest = _manifest(f, path)
-        known = {fld.name: fld for fld in dataclasses.fields(Packing)}
-        unknown = sorted(set(manifest) - set(known))
-        if unknown:
-            raise StateFileError(
-                f"{path} holds fields {unknown} that this beadpack's Packing does not know; upgrade beadpack"
-            )
-        values: dict[str, Any] = {}
-        none_fields = []
-        for name, kind in manifest.items():
-            try:
-                if kind == "none":
-                    values[name] = None
-                    none_fields.append(name)
-                elif kind == "array":
-                    if "arrays" not in f or name not in f["arrays"]:
-                        raise StateFileError(f"{path} is incomplete: dataset 'arrays/{name}' is missing")
-                    values[name] = f["arrays"][name][()]
-                elif kind in ("material", "law"):
-                    if kind not in f:
-                        raise StateFileError(f"{path} is incomplete: group {kind!r} is missing")
-                    attrs = _read_record(f[kind], path)
-                    cls = Material if kind == "material" else ContactLaw
-                    try:
-                        values[name] = cls(**attrs)
-                    except TypeError as exc:
-                        raise StateFileError(f"{path}: group {kind!r} does not match {cls.__name__}: {exc}") from None
-                elif kind == "json":
-                    values[name] = _json_attr(f, f"json:{name}", path)
-                else:
-                    if "scalars" not in f or name not in f["scalars"].attrs:
-                        raise StateFileError(f"{path} is incomplete: scalar 'scalars/{name}' is missing")
-                    values[name] = _decode_scalar(kind, f["scalars"].attrs[name])
-            except StateFileError:
-                raise
-            except (OSError, ValueError, KeyError) as exc:
-                raise StateFileError(f"{path} is corrupt: cannot read field {name!r} ({exc})") from exc
+        try:
+            values = _read_fields(f, path)
+        except BeadpackError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - damaged bytes make h5py raise OSError, RuntimeError, KeyError...
+            raise StateFileError(f"{path} is corrupt: {type(exc).__name__}: {exc}") from None
     for name in ("pos", "radius", "L"):
         if values.get(name) is None:
             raise StateFileError(f"{path} is incomplete: required array {name!r} is missing")
-    _check_shapes(values, path)
-    try:
-        p = Packing(**values)
-    except (ValueError, TypeError) as exc:
-        raise StateFileError(f"{path} holds an inconsistent state: {exc}") from exc
-    # __post_init__ fills some None fields with defaults; restore what was saved
-    for name in none_fields:
-        setattr(p, name, None)
-    for name, v in values.items():
-        if isinstance(v, np.ndarray):
-            setattr(p, name, v)
+    return validate_state(_packing_from_fields(values), str(path))
+
+
+def _read_fields(f, path: Path) -> dict[str, Any]:
+    """The saved value of every field in the manifest of the open state ``f``."""
+    manifest = _manifest(f, path)
+    known = {fld.name for fld in dataclasses.fields(Packing)}
+    unknown = sorted(set(manifest) - known)
+    if unknown:
+        raise StateFileError(
+            f"{path} holds fields {unknown} that this beadpack's Packing does not know; upgrade beadpack"
+        )
+    values: dict[str, Any] = {}
+    for name, kind in manifest.items():
+        try:
+            if kind == "none":
+                values[name] = None
+            elif kind == "array":
+                if "arrays" not in f or name not in f["arrays"]:
+                    raise StateFileError(f"{path} is incomplete: dataset 'arrays/{name}' is missing")
+                values[name] = f["arrays"][name][()]
+            elif kind in ("material", "law"):
+                if kind not in f:
+                    raise StateFileError(f"{path} is incomplete: group {kind!r} is missing")
+                attrs = _read_record(f[kind], path)
+                cls = Material if kind == "material" else ContactLaw
+                try:
+                    values[name] = cls(**attrs)
+                except (TypeError, ParameterError) as exc:
+                    raise StateFileError(f"{path}: group {kind!r} does not match {cls.__name__}: {exc}") from None
+            elif kind == "json":
+                values[name] = _json_attr(f, f"json:{name}", path)
+            else:
+                if "scalars" not in f or name not in f["scalars"].attrs:
+                    raise StateFileError(f"{path} is incomplete: scalar 'scalars/{name}' is missing")
+                values[name] = _decode_scalar(kind, f["scalars"].attrs[name])
+        except BeadpackError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - see load_packing
+            raise StateFileError(
+                f"{path} is corrupt: cannot read field {name!r} ({type(exc).__name__}: {exc})"
+            ) from None
+    return values
+
+
+def _packing_from_fields(values: dict[str, Any]) -> Packing:
+    """A Packing holding exactly ``values`` (fields absent from the file get their defaults).
+
+    ``Packing.__post_init__`` is not run: it would replace saved ``None`` fields by defaults and
+    convert arrays before :func:`validate_state` could name a bad field.
+    """
+    p = object.__new__(Packing)
+    for fld in dataclasses.fields(Packing):
+        if fld.name in values:
+            v = values[fld.name]
+        elif fld.default is not dataclasses.MISSING:
+            v = fld.default
+        elif fld.default_factory is not dataclasses.MISSING:
+            v = fld.default_factory()
+        else:  # pragma: no cover - pos, radius and L are checked above
+            raise StateFileError(f"required field {fld.name!r} is missing")
+        setattr(p, fld.name, v)
     return p
 
 
@@ -297,22 +337,8 @@ def _read_record(group, path: Path) -> dict[str, Any]:
     try:
         kinds = json.loads(group.attrs["_kinds"])
         return {k: _decode_scalar(kinds[k], v) for k, v in group.attrs.items() if k != "_kinds"}
-    except (KeyError, TypeError, ValueError) as exc:
+    except (KeyError, TypeError, ValueError, AttributeError, OverflowError) as exc:
         raise StateFileError(f"{path} is damaged: group {group.name!r} cannot be decoded ({exc})") from None
-
-
-def _check_shapes(values: dict[str, Any], path: Path) -> None:
-    n = values["radius"].shape[0] if values["radius"].ndim == 1 else -1
-    expect = {"radius": (n,), "pos": (n, 3), "L": (3,), "vel": (n, 3), "omega": (n, 3), "force": (n, 3),
-              "torque": (n, 3), "L_dot": (3,), "nbr_pos": (n, 3), "nbr_L": (3,)}  # fmt: skip
-    pi = values.get("pair_i")
-    m = pi.shape[0] if isinstance(pi, np.ndarray) and pi.ndim == 1 else None
-    if m is not None:
-        expect.update({"pair_j": (m,), "tangential": (m, 3), "h_prev": (m,)})
-    for name, shape in expect.items():
-        v = values.get(name)
-        if isinstance(v, np.ndarray) and v.shape != shape:
-            raise StateFileError(f"{path} holds an inconsistent state: {name} has shape {v.shape}, expected {shape}")
 
 
 def read_metadata(path: PathLike) -> dict:
@@ -325,29 +351,36 @@ def read_metadata(path: PathLike) -> dict:
     """
     path = Path(path)
     with _open_state(path) as f:
-        manifest = _manifest(f, path)
-        out: dict[str, Any] = {
-            "path": str(path),
-            "format": FORMAT_NAME,
-            "format_version": int(f.attrs["format_version"]),
-            "beadpack_version": str(f.attrs.get("beadpack_version", "")),
-            "created": str(f.attrs.get("created", "")),
-            "n": int(f.attrs.get("n", -1)),
-            "extra": _json_attr(f, "extra", path) if "extra" in f.attrs else {},
-        }
         try:
-            arrays = f["arrays"]
-            L = arrays["L"][()]
-            radius = arrays["radius"][()]
-            out["L"] = L.tolist()
-            out["phi"] = float((4.0 / 3.0) * np.pi * np.sum(radius**3) / np.prod(L))
-            out["n_pairs"] = int(arrays["pair_i"].shape[0]) if "pair_i" in arrays else 0
-            for name in ("step", "time", "dt", "seed", "skin"):
-                if name in f["scalars"].attrs:
-                    out[name] = _decode_scalar(manifest[name], f["scalars"].attrs[name])
-            for kind in ("material", "law"):
-                out[kind] = _read_record(f[kind], path)
-        except (KeyError, OSError, ValueError) as exc:
-            raise StateFileError(f"{path} is incomplete or corrupt: {exc}") from exc
-        out["meta"] = _json_attr(f, "json:meta", path) if manifest.get("meta") == "json" else None
+            return _read_header(f, path)
+        except BeadpackError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - as in load_packing: a damaged file is one clear error
+            raise StateFileError(f"{path} is incomplete or corrupt: {type(exc).__name__}: {exc}") from None
+
+
+def _read_header(f, path: Path) -> dict[str, Any]:
+    manifest = _manifest(f, path)
+    out: dict[str, Any] = {
+        "path": str(path),
+        "format": FORMAT_NAME,
+        "format_version": int(f.attrs["format_version"]),
+        "beadpack_version": str(f.attrs.get("beadpack_version", "")),
+        "created": str(f.attrs.get("created", "")),
+        "n": int(f.attrs.get("n", -1)),
+        "extra": _json_attr(f, "extra", path) if "extra" in f.attrs else {},
+    }
+    arrays = f["arrays"]
+    radius = check_radius(str(path), arrays["radius"][()])
+    L = check_box(str(path), arrays["L"][()], radius)
+    out["L"] = L.tolist()
+    out["phi"] = float((4.0 / 3.0) * np.pi * np.sum(radius**3) / np.prod(L))
+    shape = arrays["pair_i"].shape if "pair_i" in arrays else (0,)
+    out["n_pairs"] = int(shape[0]) if len(shape) == 1 else -1  # -1: not a list (load_packing says why)
+    for name in ("step", "time", "dt", "seed", "skin"):
+        if name in f["scalars"].attrs:
+            out[name] = _decode_scalar(manifest[name], f["scalars"].attrs[name])
+    for kind in ("material", "law"):
+        out[kind] = _read_record(f[kind], path)
+    out["meta"] = _json_attr(f, "json:meta", path) if manifest.get("meta") == "json" else None
     return out

@@ -1,4 +1,7 @@
-"""TODO docstring (io)."""
+"""Legacy VTK export for ParaView (:func:`export_vtk`): grains as points with their fields, the
+contact network as lines to the nearest periodic image.  Written by hand (binary big-endian or
+ASCII), so it needs no extra package.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +13,7 @@ import numpy as np
 from beadpack.engine.state import Packing
 from beadpack.io.atomic import PathLike, atomic_write_bytes
 from beadpack.io.gsd import net_contact_force
+from beadpack.io.validate import prepare_export
 
 
 def _vtk_array(arr: np.ndarray, binary: bool, dtype: str) -> bytes:
@@ -49,7 +53,22 @@ def _vtk_polydata(title: str, points: np.ndarray, cells: str, conn: np.ndarray, 
     return b"".join(out)
 
 
-def export_vtk(packing: Packing, path_prefix: PathLike, *, binary: bool = True) -> tuple[Path, Path]:
+def vtk_paths(path_prefix: PathLike) -> tuple[Path, Path]:
+    """The two files :func:`export_vtk` writes for ``path_prefix`` (a trailing ``.vtk`` is dropped)."""
+    prefix = Path(path_prefix)
+    if prefix.suffix == ".vtk":
+        prefix = prefix.with_suffix("")
+    return prefix.with_name(prefix.name + "_grains.vtk"), prefix.with_name(prefix.name + "_contacts.vtk")
+
+
+def export_vtk(
+    packing: Packing,
+    path_prefix: PathLike,
+    *,
+    binary: bool = True,
+    force: bool = False,
+    source: PathLike | None = None,
+) -> tuple[Path, Path]:
     """Write legacy VTK files for ParaView: ``<prefix>_grains.vtk`` and ``<prefix>_contacts.vtk``.
 
     Grains: POLYDATA points (one VERTEX each) with point data ``radius``,
@@ -59,15 +78,13 @@ def export_vtk(packing: Packing, path_prefix: PathLike, *, binary: bool = True) 
     the nearest periodic image of j (so lines never span the cell), with cell
     data ``normal_force``, ``tangential_force`` (|T|), ``overlap`` and the
     vector ``force``.  ``binary`` selects legacy binary (big-endian) or ASCII.
-    Needs no extra package.  Returns both paths.
+    Needs no extra package.  Existing files are replaced only with ``force``, never the
+    ``source`` file; the packing is checked before anything is written.  Returns both paths.
     """
     from beadpack.core.version import __version__
 
-    prefix = Path(path_prefix)
-    if prefix.suffix == ".vtk":
-        prefix = prefix.with_suffix("")
-    grains_path = prefix.with_name(prefix.name + "_grains.vtk")
-    contacts_path = prefix.with_name(prefix.name + "_contacts.vtk")
+    grains_path, contacts_path = vtk_paths(path_prefix)
+    packing = prepare_export(packing, [grains_path, contacts_path], force=force, source=source)
     n = packing.n
     c = packing.contacts()
     m = len(c)

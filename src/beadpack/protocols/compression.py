@@ -1,10 +1,12 @@
-"""TODO docstring (protocols)."""
+"""Quasistatic isotropic pressure paths (paper II): :func:`compress_to` a new pressure level (in place),
+the half-decade levels of the paper's cycles, and :func:`set_friction`.
+"""
 
 from __future__ import annotations
 
 import math
 
-from beadpack.core.validate import check_range
+from beadpack.core.validate import check_int, check_range
 from beadpack.engine.cell import CellControl
 from beadpack.engine.contact_law import ContactLaw
 from beadpack.engine.equilibrium import EquilibriumCriteria
@@ -18,10 +20,6 @@ from beadpack.protocols.stages import (
     _minimise_and_check,
     equilibrate,
 )
-
-# ---------------------------------------------------------------------------
-# quasistatic pressure paths
-# ---------------------------------------------------------------------------
 
 
 def half_decade_levels(p_min: float = 1e3, p_max: float = 100e6, *, down_to: float | None = None) -> list[float]:
@@ -46,30 +44,32 @@ def compress_to(
     inertia: float = QUASISTATIC_INERTIA,
     cundall: float = FAST_CUNDALL,
     max_steps: int = 3_000_000,
-    progress: bool = False,
 ) -> StageReport:
-    """Quasistatic isotropic change of the pressure to ``pressure`` (up or down), then full equilibrium.
+    """Quasistatic isotropic change of the pressure to ``pressure`` (up or down, in place), then full equilibrium.
 
     Frictionless packings are taken by MD to the new pressure only within a factor 100 of the
     criteria; the enthalpy minimiser then finishes and MD checks the result.  Their soft,
     near-isostatic networks otherwise creep for millions of steps (seen: A0, n = 1000, 10 →
-    31.6 kPa, not converged after 3 million steps).
+    31.6 kPa, not converged after 3 million steps).  Frictional packings settled with local damping
+    (``cundall > 0``) end with :func:`~beadpack.protocols.sliding.release_sliding` at the same
+    inertia number.  ``max_steps`` is the budget of each stage.
     """
     check_range("pressure", pressure, 0.0, math.inf, low_open=True)
     check_range("inertia", inertia, 0.0, math.inf, low_open=True)
+    max_steps = check_int("max_steps", max_steps, 1)
     ctl = CellControl.isotropic(pressure, inertia=inertia)
     name = f"compress to {pressure:g} Pa"
     if p.law.mu == 0.0:
         loose = EquilibriumCriteria().scaled(LOOSE_FACTOR)
-        rep = equilibrate(p, ctl, name=name, cundall=cundall, max_steps=max_steps, criteria=loose, progress=progress)
-        return rep.then(_minimise_and_check(p, pressure, ctl, cundall, max_steps, progress))
-    rep = equilibrate(p, ctl, name=name, cundall=cundall, max_steps=max_steps, progress=progress)
+        rep = equilibrate(p, ctl, name=name, cundall=cundall, max_steps=max_steps, criteria=loose)
+        return rep.then(_minimise_and_check(p, pressure, ctl, cundall, max_steps))
+    rep = equilibrate(p, ctl, name=name, cundall=cundall, max_steps=max_steps)
     if cundall > 0 and 0.0 < p.law.mu < math.inf:
-        r2 = release_sliding(p, pressure, seed=p.seed + p.step)
+        r2 = release_sliding(p, pressure, seed=p.seed + p.step, inertia=inertia)
         rep = rep.then(r2)
     return rep
 
 
 def set_friction(p: Packing, mu: float) -> None:
-    """Change the friction coefficient of a packing's contact law (history kept)."""
+    """Change the friction coefficient of a packing's contact law (in place; history kept)."""
     p.law = ContactLaw(mu=mu, zeta=p.law.zeta)

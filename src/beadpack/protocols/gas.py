@@ -1,4 +1,8 @@
-"""TODO docstring (protocols)."""
+"""The granular gas and its isotropic compression: the common start of every series (§III, paper I).
+
+:func:`granular_gas` makes a gas; :func:`jam` compresses one in place until it jams and equilibrates;
+:func:`compress_gas` makes a jammed packing (the two in turn).
+"""
 
 from __future__ import annotations
 
@@ -8,22 +12,34 @@ import numpy as np
 
 from beadpack.core.errors import ParameterError
 from beadpack.core.material import DEFAULT_DIAMETER, GLASS, Material
-from beadpack.core.validate import check_range
+from beadpack.core.validate import check_grain_count, check_int, check_range
 from beadpack.engine.cell import CellControl
 from beadpack.engine.contact_law import ContactLaw
 from beadpack.engine.equilibrium import EquilibriumCriteria
+from beadpack.engine.geometry import minimum_image, pair_sums
 from beadpack.engine.neighbours import build_pairs
 from beadpack.engine.state import Packing
 from beadpack.protocols.stages import (
     FAST_CUNDALL,
     GAS_INERTIA,
     GAS_VELOCITY,
+    GAS_VELOCITY_PRESSURE,
     LOOSE_FACTOR,
     QUASISTATIC_INERTIA,
     StageReport,
     _minimise_and_check,
     equilibrate,
 )
+
+
+def gas_velocity(velocity: float, material: Material = GLASS) -> float:
+    """The r.m.s. gas velocity (m/s) of ``velocity`` in units of √(P_v/ρ), P_v = 1 Pa (docs/protocols.md).
+
+    The unit does not depend on the grain diameter, so that a recipe is scale invariant: grains of any
+    size under the same pressure make the same packing, in units of the diameter.
+    """
+    check_range("velocity", velocity, 0.0, math.inf)
+    return velocity * math.sqrt(GAS_VELOCITY_PRESSURE / material.rho)
 
 
 def spatial_order(pos: np.ndarray, L: np.ndarray, width: float) -> np.ndarray:
@@ -55,14 +71,14 @@ def granular_gas(
     Points are drawn uniformly, then overlaps are removed by repeated pairwise
     push-apart moves (vectorised over the pairs of a cell list), which is fast
     well below jamming.  Grains are numbered in :func:`spatial_order`.
-    Velocities are Gaussian with r.m.s. ``velocity`` per component (default:
-    √(a P₀/ρ)·0.1 with P₀ = 1 kPa, a gentle agitation).
+    Velocities are Gaussian with r.m.s. ``velocity`` (m/s) per component (default:
+    :func:`gas_velocity` of :data:`GAS_VELOCITY`, 0.1 √(P_v/ρ) = 2 mm/s for glass, a gentle agitation).
     """
-    if int(n) != n or n < 2:
-        raise ParameterError(f"n = {n!r} is outside the allowed range [2, inf) (an integer)")
-    n = int(n)
+    n = check_grain_count("n", n)
     check_range("phi", phi, 0.0, 0.55, low_open=True)
     check_range("diameter", diameter, 0.0, math.inf, low_open=True)
+    if not isinstance(material, Material):
+        raise ParameterError(f"material = {material!r} must be a beadpack Material")
     rng = np.random.default_rng(seed)
     r = 0.5 * diameter
     vol = n * (math.pi / 6.0) * diameter**3 / phi
@@ -75,8 +91,7 @@ def granular_gas(
         pi, pj = build_pairs(pos, radius, L, gap)
         if pi.size == 0:
             break
-        d = pos[pj] - pos[pi]
-        d -= L * np.rint(d / L)
+        d = minimum_image(pos[pj] - pos[pi], L)
         dist = np.linalg.norm(d, axis=1)
         ov = diameter + gap - dist
         hit = dist < diameter
@@ -84,21 +99,81 @@ def granular_gas(
             break
         pi, pj, d, dist, ov = pi[hit], pj[hit], d[hit], dist[hit], ov[hit]
         u = d / np.maximum(dist, 1e-12 * diameter)[:, None]
-        move = 0.5 * ov[:, None] * u
-        disp = np.zeros_like(pos)
-        for a in range(3):
-            disp[:, a] = np.bincount(pj, move[:, a], n) - np.bincount(pi, move[:, a], n)
+        disp = pair_sums(pi, pj, 0.5 * ov[:, None] * u, n)
         pos = (pos + disp) % L
     else:  # pragma: no cover - only for phi close to jamming
         raise RuntimeError(f"could not remove overlaps at phi = {phi}")
     pos = pos[spatial_order(pos, L, diameter)]
-    if velocity is None:
-        velocity = GAS_VELOCITY * math.sqrt(diameter * 1e3 / material.rho)
+    velocity = gas_velocity(GAS_VELOCITY, material) if velocity is None else check_range("velocity", velocity, 0.0)
     vel = rng.normal(0.0, velocity, (n, 3))
     vel -= vel.mean(axis=0)
     p = Packing(pos=pos, radius=radius, L=L, vel=vel, material=material, law=law or ContactLaw(), seed=seed)
     p.meta["protocol"] = [{"step": "granular_gas", "phi": phi, "seed": seed}]
     return p
+
+
+def jam(
+    p: Packing,
+    pressure: float,
+    *,
+    inertia: float = GAS_INERTIA,
+    cundall: float = FAST_CUNDALL,
+    max_steps: int = 3_000_000,
+    minimize: bool | None = None,
+    pre_factor: float = LOOSE_FACTOR,
+    final: bool = True,
+    final_cundall: float | None = None,
+    final_inertia: float = QUASISTATIC_INERTIA,
+    gas_zeta: float | None = None,
+) -> StageReport:
+    """Compress the granular gas ``p`` (in place) isotropically to ``pressure``, until equilibrium.
+
+    Stage 1 compresses the gas under the stress ``pressure`` (Parrinello–Rahman
+    cell, strain rate capped at inertia number ``inertia``) until the
+    equilibrium criteria hold within a factor ``pre_factor`` (a jammed, nearly
+    balanced network).  Stage 2 finishes at inertia number ``final_inertia``: frictionless packings by
+    enthalpy minimisation (``minimize``, default when μ = 0; :mod:`beadpack.engine.minimize`),
+    which skips the slow creep of soft near-isostatic networks, then every
+    packing by damped MD until the criteria hold.  With ``final = False`` the
+    run stops after stage 1 (used before friction is switched on: the contact
+    network is formed, only its residual creep is left).  Stage 1 runs with
+    ``cundall`` (the paper's dynamics when 0), stage 2 with ``final_cundall`` (None: ``cundall``).
+    ``gas_zeta`` (None: the law's) is the normal damping of stage 1 only.  ``max_steps`` is the
+    budget of each stage.  Returns the report of the stages together.
+    """
+    check_range("pressure", pressure, 0.0, math.inf, low_open=True)
+    check_range("inertia", inertia, 0.0, math.inf, low_open=True)
+    check_range("final_inertia", final_inertia, 0.0, math.inf, low_open=True)
+    check_range("cundall", cundall, 0.0, 1.0, high_open=True)
+    if final_cundall is not None:
+        check_range("final_cundall", final_cundall, 0.0, 1.0, high_open=True)
+    check_range("pre_factor", pre_factor, 1.0, math.inf)
+    max_steps = check_int("max_steps", max_steps, 1)
+    mu = p.law.mu
+    if minimize is None:
+        minimize = mu == 0.0
+    if minimize and mu != 0.0:
+        raise ParameterError(f"minimize = True needs mu = 0, not {mu}: friction has no energy function")
+    law = p.law
+    if gas_zeta is not None:
+        check_range("gas_zeta", gas_zeta, 0.0, math.inf)
+        p.law = ContactLaw(mu=mu, zeta=gas_zeta)
+    loose = EquilibriumCriteria().scaled(pre_factor)
+    rep0 = equilibrate(
+        p, CellControl.isotropic(pressure, inertia=inertia), name=f"compress gas mu={mu}", cundall=cundall,
+        max_steps=max_steps, criteria=loose,
+    )  # fmt: skip
+    p.law = law  # the equilibrium states use the model's own damping
+    if not final:
+        return rep0
+    ctl = CellControl.isotropic(pressure, inertia=final_inertia)
+    cund = cundall if final_cundall is None else final_cundall
+    if minimize:
+        return rep0.then(_minimise_and_check(p, pressure, ctl, cund, max_steps))
+    # The gas compacts under the paper's dynamics; the final damping only settles the jammed network.
+    # Local damping from the start slows compaction about threefold (D, n = 1000, 1 kPa: 708 000 steps
+    # to equilibrium with it throughout, 242 000 steps to the same Φ without it).
+    return rep0.then(equilibrate(p, ctl, name=f"equilibrate mu={mu}", cundall=cund, max_steps=max_steps))
 
 
 def compress_gas(
@@ -107,59 +182,24 @@ def compress_gas(
     *,
     seed: int = 0,
     mu: float = 0.3,
+    material: Material = GLASS,
+    diameter: float = DEFAULT_DIAMETER,
     phi0: float = 0.45,
-    inertia: float = GAS_INERTIA,
-    cundall: float = FAST_CUNDALL,
-    max_steps: int = 3_000_000,
-    minimize: bool | None = None,
-    pre_factor: float = LOOSE_FACTOR,
-    final: bool = True,
-    final_cundall: float | None = None,
-    gas_zeta: float | None = None,
-    progress: bool = False,
-    **gas_kw,
-) -> tuple[Packing, StageReport]:
-    """Isotropic compression of a granular gas with friction ``mu`` to ``pressure``, until equilibrium.
+    velocity: float | None = None,
+    aspect: tuple[float, float, float] = (1.0, 1.0, 1.0),
+    **jam_kw,
+) -> Packing:
+    """A jammed packing in equilibrium under ``pressure``: a :func:`granular_gas` of ``n`` grains
+    (``seed``, friction ``mu``, ``material``, ``diameter``, solid fraction ``phi0``, r.m.s. ``velocity``
+    in m/s, cell ``aspect``) compressed by :func:`jam` (``jam_kw``: ``inertia``, ``cundall``,
+    ``max_steps``, ``minimize``, ``pre_factor``, ``final``, ``final_cundall``, ``final_inertia``,
+    ``gas_zeta``).
 
-    Stage 1 compresses the gas under the stress ``pressure`` (Parrinello–Rahman
-    cell, strain rate capped at inertia number ``inertia``) until the
-    equilibrium criteria hold within a factor ``pre_factor`` (a jammed, nearly
-    balanced network).  Stage 2 finishes: frictionless packings by enthalpy
-    minimisation (``minimize``, default when μ = 0; :mod:`beadpack.minimize`),
-    which skips the slow creep of soft near-isostatic networks, then every
-    packing by damped MD until the criteria hold.  With ``final = False`` the
-    run stops after stage 1 (used before friction is switched on: the contact
-    network is formed, only its residual creep is left).  Stage 1 runs with
-    ``cundall`` (the paper's dynamics when 0), stage 2 with ``final_cundall``.
-    ``gas_zeta`` (None: the law's default) is the normal damping of stage 1 only;
-    ``gas_kw`` go to :func:`granular_gas` (``velocity``, ``aspect``, ...).
+    A MAKE step: returns a new packing.  The report of each stage is in ``p.meta["stages"]``; call
+    :func:`granular_gas` and :func:`jam` in turn for the report of the whole compression.
     """
     check_range("pressure", pressure, 0.0, math.inf, low_open=True)
-    check_range("inertia", inertia, 0.0, math.inf, low_open=True)
-    if gas_zeta is not None:
-        check_range("gas_zeta", gas_zeta, 0.0, math.inf)
-    law = ContactLaw(mu=mu) if gas_zeta is None else ContactLaw(mu=mu, zeta=gas_zeta)
-    p = granular_gas(n, phi0, seed=seed, law=law, **gas_kw)
-    if minimize is None:
-        minimize = mu == 0.0
-    if minimize and mu != 0.0:
-        raise ParameterError(f"minimize = True needs mu = 0, not {mu}: friction has no energy function")
-    crit = EquilibriumCriteria()
-    loose = crit.scaled(pre_factor)
-    rep0 = equilibrate(
-        p, CellControl.isotropic(pressure, inertia=inertia), name=f"compress gas mu={mu}", cundall=cundall,
-        max_steps=max_steps, criteria=loose, progress=progress,
-    )  # fmt: skip
-    if gas_zeta is not None:
-        p.law = ContactLaw(mu=mu)  # the equilibrium states use the model's own damping
-    if not final:
-        return p, rep0
-    ctl = CellControl.isotropic(pressure, inertia=QUASISTATIC_INERTIA)
-    cund = cundall if final_cundall is None else final_cundall
-    if minimize:
-        return p, rep0.then(_minimise_and_check(p, pressure, ctl, cund, max_steps, progress))
-    # The gas compacts under the paper's dynamics; the final damping only settles the jammed network.
-    # Local damping from the start slows compaction about threefold (D, n = 1000, 1 kPa: 708 000 steps
-    # to equilibrium with it throughout, 242 000 steps to the same Φ without it).
-    rep = equilibrate(p, ctl, name=f"equilibrate mu={mu}", cundall=cund, max_steps=max_steps, progress=progress)
-    return p, rep0.then(rep)
+    p = granular_gas(n, phi0, seed=seed, diameter=diameter, material=material, law=ContactLaw(mu=mu),
+                     velocity=velocity, aspect=aspect)  # fmt: skip
+    jam(p, pressure, **jam_kw)
+    return p

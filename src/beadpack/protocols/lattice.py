@@ -12,8 +12,8 @@ with
 * FCC:           ``P = 2 sqrt(2) F(h) / d**2``     (d = nearest-neighbour distance)
 
 where ``F(h) = (Ẽ sqrt(a) / 3) h**1.5`` is the Hertz force of two spheres of
-diameter a (eq. 3 integrated).  Tangential forces are zero, ``h_prev`` holds the
-overlaps, and the pair list is built with a small skin.
+diameter a (eq. 3 integrated; :func:`beadpack.engine.hertz.hertz_force` with R* = a/4).
+Tangential forces are zero, ``h_prev`` holds the overlaps, and the pair list is built with a small skin.
 
 :func:`relaxed_random` makes a small *frictionless* random packing at fixed
 volume, relaxed to force balance by energy minimisation followed by Newton
@@ -22,6 +22,8 @@ friction not mobilised), not the paper's assembling protocol.
 :func:`add_tangential_self_stress` then adds an exactly self-balanced set of
 tangential forces to such a state, which keeps it equilibrated while mobilising
 friction (used to test the Reuss bound with T ≠ 0, eq. 18).
+
+Every function here makes a new packing (a MAKE step, docs/protocols.md); its arguments are unchanged.
 """
 
 from __future__ import annotations
@@ -33,10 +35,12 @@ import scipy.sparse as sp
 
 from beadpack.core.errors import ParameterError
 from beadpack.core.material import DEFAULT_DIAMETER, GLASS, Material
-from beadpack.core.validate import check_range
+from beadpack.core.validate import check_int, check_range
 from beadpack.engine.contact_law import ContactLaw
-from beadpack.engine.hertz import hertz_force
+from beadpack.engine.geometry import lever_arms, minimum_image, pair_sums
+from beadpack.engine.hertz import hertz_energy, hertz_force, hertz_overlap_from_force, hertz_stiffness
 from beadpack.engine.neighbours import build_pairs
+from beadpack.engine.network import rattlers
 from beadpack.engine.state import Packing
 
 #: neighbour factor of the equation of state P = c F / d**2
@@ -53,17 +57,18 @@ def lattice_overlap(
     """
     check_range("pressure", pressure, 0.0, math.inf, low_open=True)
     check_range("diameter", diameter, 0.0, math.inf, low_open=True)
+    _check_material(material)
     if kind not in _EOS_FACTOR:
         raise ParameterError(f"kind = {kind!r} is not one of {sorted(_EOS_FACTOR)}")
     c = _EOS_FACTOR[kind]
     a = diameter
+    rstar = 0.25 * a
     et = material.E_tilde
-    k = c * et * math.sqrt(a) / 3.0  # c F(h) = k h^1.5
     # start from the small-strain solution d = a
-    h = (pressure * a * a / k) ** (2.0 / 3.0)
+    h = float(hertz_overlap_from_force(pressure * a * a / c, rstar, et))
     for _ in range(100):
-        f = k * h**1.5 - pressure * (a - h) ** 2
-        df = 1.5 * k * math.sqrt(h) + 2.0 * pressure * (a - h)
+        f = c * float(hertz_force(h, rstar, et)) - pressure * (a - h) ** 2
+        df = c * float(hertz_stiffness(h, rstar, et)) + 2.0 * pressure * (a - h)
         step = f / df
         h -= step
         if abs(step) <= 1e-16 * h:
@@ -71,6 +76,11 @@ def lattice_overlap(
     if not (0.0 < h < a):
         raise ParameterError(f"pressure = {pressure!r} Pa gives no valid lattice (overlap {h!r} m)")
     return h
+
+
+def _check_material(material) -> None:
+    if not isinstance(material, Material):
+        raise ParameterError(f"material = {material!r} must be a beadpack Material")
 
 
 def _finish(pos, diameter, L, material, mu, zeta, skin_frac=0.05) -> Packing:
@@ -104,9 +114,7 @@ def simple_cubic(
     Spacing ``d = a - h`` with ``P = F(h)/d**2``; z = 6.  ``n_side >= 3`` so that
     the nearest image of every neighbour is unique.
     """
-    if int(n_side) != n_side or n_side < 3:
-        raise ParameterError(f"n_side = {n_side!r} must be an integer >= 3")
-    n_side = int(n_side)
+    n_side = check_int("n_side", n_side, 3)
     h = lattice_overlap(pressure, "sc", material, diameter)
     d = diameter - h
     g = (np.arange(n_side) + 0.5) * d
@@ -129,9 +137,7 @@ def fcc(
     Nearest-neighbour distance ``d = a - h`` with ``P = 2 sqrt(2) F(h)/d**2``,
     cubic cell side ``sqrt(2) d``; z = 12.  ``n_cells >= 2``.
     """
-    if int(n_cells) != n_cells or n_cells < 2:
-        raise ParameterError(f"n_cells = {n_cells!r} must be an integer >= 2")
-    n_cells = int(n_cells)
+    n_cells = check_int("n_cells", n_cells, 2)
     h = lattice_overlap(pressure, "fcc", material, diameter)
     d = diameter - h
     c = math.sqrt(2.0) * d
@@ -150,8 +156,7 @@ def fcc(
 
 
 def _pairs_geometry(pos, radius, L, pi, pj):
-    b = pos[pj] - pos[pi]
-    b -= L * np.rint(b / L)
+    b = minimum_image(pos[pj] - pos[pi], L)
     d = np.linalg.norm(b, axis=1)
     h = radius[pi] + radius[pj] - d
     return b, d, h
@@ -164,13 +169,10 @@ def _energy_grad(x, radius, L, pi, pj, et):
     b, d, h = b[on], d[on], h[on]
     ri, rj = radius[pi[on]], radius[pj[on]]
     rs = ri * rj / (ri + rj)
-    e = (4.0 / 15.0) * et * np.sqrt(rs) * h**2.5
-    N = hertz_force(h, rs, et)
-    fn = (N / d)[:, None] * b  # force of i on j
-    g = np.zeros_like(pos)
-    # dE/dx_j = -N n, dE/dx_i = +N n
-    np.add.at(g, pi[on], fn)
-    np.add.at(g, pj[on], -fn)
+    e = hertz_energy(h, rs, et)
+    fn = (hertz_force(h, rs, et) / d)[:, None] * b  # force of i on j
+    # dE/dx = minus the net force
+    g = -pair_sums(pi[on], pj[on], fn, pos.shape[0])
     return float(e.sum()), g.ravel()
 
 
@@ -184,7 +186,7 @@ def _hessian(pos, radius, L, pi, pj, et):
     ri, rj = radius[ci], radius[cj]
     rs = ri * rj / (ri + rj)
     N = hertz_force(h, rs, et)
-    kn = et * np.sqrt(rs * h)
+    kn = hertz_stiffness(h, rs, et)
     nrm = b / d[:, None]
     nn = nrm[:, :, None] * nrm[:, None, :]
     blk = kn[:, None, None] * nn - (N / d)[:, None, None] * (np.eye(3) - nn)
@@ -244,11 +246,7 @@ def _forces(pos, radius, L, pi, pj, et):
     ci, cj = pi[on], pj[on]
     rs = radius[ci] * radius[cj] / (radius[ci] + radius[cj])
     fn = (hertz_force(h[on], rs, et) / d[on])[:, None] * b[on]
-    n = pos.shape[0]
-    F = np.empty_like(pos)
-    for a in range(3):
-        F[:, a] = np.bincount(cj, fn[:, a], n) - np.bincount(ci, fn[:, a], n)
-    return F
+    return pair_sums(ci, cj, fn, pos.shape[0])
 
 
 def _fire(pos, radius, L, et, diameter, ftol=1e-4, max_steps=200000):
@@ -313,9 +311,10 @@ def relaxed_random(
     packing to carry a pressure.  ``L_ratio`` sets the cell aspect ratio.
     Small systems only (n ≲ 2000); this is a test fixture, not the paper's protocol.
     """
-    if int(n) != n or n < 2:
-        raise ParameterError(f"n = {n!r} must be an integer >= 2")
+    n = check_int("n", n, 2)
     check_range("phi", phi, 0.0, 0.75, low_open=True)
+    check_range("diameter", diameter, 0.0, math.inf, low_open=True)
+    _check_material(material)
     check_range("polydispersity", polydispersity, 0.0, 0.5)
     rng = np.random.default_rng(seed)
     radius = 0.5 * diameter * (1.0 + polydispersity * rng.uniform(-1.0, 1.0, n))
@@ -366,8 +365,6 @@ def add_tangential_self_stress(
 
 
 def _self_stress(packing: Packing, mobilisation: float, seed: int, weak: float) -> Packing:
-    from beadpack.engine.network import rattlers
-
     check_range("mobilisation", mobilisation, 0.0, 1.0)
     p = packing.copy()
     c = p.contacts()
@@ -381,9 +378,7 @@ def _self_stress(packing: Packing, mobilisation: float, seed: int, weak: float) 
     t1 = np.cross(nrm, np.where(np.abs(nrm[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]]))
     t1 /= np.linalg.norm(t1, axis=1)[:, None]
     t2 = np.cross(nrm, t1)
-    d = np.linalg.norm(c.branch, axis=1)
-    li = c.r_i * d / (c.r_i + c.r_j)
-    lj = c.r_j * d / (c.r_i + c.r_j)
+    _, li, lj = lever_arms(c)
     # equilibrium operator E (6n x 2m): net force and moment of the tangential unknowns
     rows, cols, vals = [], [], []
     for k, t in enumerate((t1, t2)):

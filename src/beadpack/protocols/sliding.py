@@ -1,4 +1,9 @@
-"""TODO docstring (protocols)."""
+"""The final settling of frictional states: no contact is left exactly at the Coulomb limit (§II C, App. A).
+
+:func:`release_sliding` agitates gently and relaxes with viscous damping only; :func:`unload_sliding`, its
+last resort, unloads the few contacts still at ‖T‖ = μN elastically.  Both change the packing in place
+and return a :class:`~beadpack.protocols.stages.StageReport` (docs/protocols.md).
+"""
 
 from __future__ import annotations
 
@@ -7,15 +12,19 @@ import time
 
 import numpy as np
 
-from beadpack.core.validate import check_range
+from beadpack.core.validate import check_int, check_range
 from beadpack.engine.cell import CellControl
+from beadpack.engine.equilibrium import equilibrium_report
+from beadpack.engine.hertz import hertz_force
+from beadpack.engine.network import SLIDING_RTOL, rattlers, sliding_count
 from beadpack.engine.state import Packing
 from beadpack.protocols.stages import FAST_CUNDALL, QUASISTATIC_INERTIA, StageReport, _log_stage, equilibrate
 
 
 def release_sliding(p: Packing, pressure: float, *, amplitude: float = 1e-3, seed: int = 0,
-                    max_steps: int = 100_000, rounds: int = 6) -> StageReport:  # fmt: skip
-    """Final paper-faithful settling: contacts held exactly at the Coulomb limit are released.
+                    max_steps: int = 100_000, rounds: int = 6,
+                    inertia: float = QUASISTATIC_INERTIA) -> StageReport:  # fmt: skip
+    """Final paper-faithful settling (in place): contacts held exactly at the Coulomb limit are released.
 
     Cundall's local damping creeps monotonically into equilibrium and leaves
     contacts exactly at ‖T‖ = μN, which well-equilibrated MD states never have
@@ -24,10 +33,13 @@ def release_sliding(p: Packing, pressure: float, *, amplitude: float = 1e-3, see
     those contacts unload elastically; repeated up to ``rounds`` times while any
     contact is still at the limit.  A round whose viscous relaxation has not met the
     criteria after ``max_steps`` ends with a quench (velocities set to zero) and a second
-    viscous relaxation.
+    viscous relaxation.  The cell is stress controlled at ``pressure`` with inertia number ``inertia``.
     """
-    from beadpack.engine.network import rattlers, sliding_count
-
+    check_range("pressure", pressure, 0.0, math.inf, low_open=True)
+    check_range("amplitude", amplitude, 0.0, math.inf)
+    check_range("inertia", inertia, 0.0, math.inf, low_open=True)
+    max_steps = check_int("max_steps", max_steps, 1)
+    rounds = check_int("rounds", rounds, 1, 100)
     rng = np.random.default_rng([seed, 0x51])
     v = amplitude * math.sqrt(pressure / p.material.rho)
     rep = None
@@ -42,9 +54,9 @@ def release_sliding(p: Packing, pressure: float, *, amplitude: float = 1e-3, see
         p.vel[ratt] = 0.0
         p.omega[ratt] = 0.0
         p.vel += kick
-        ctl = CellControl.isotropic(pressure, inertia=QUASISTATIC_INERTIA)
-        r = equilibrate(p, ctl, name="release sliding contacts", cundall=0.0, max_steps=max_steps, check_every=500,
-                        min_steps=5000)  # fmt: skip
+        ctl = CellControl.isotropic(pressure, inertia=inertia)
+        r = equilibrate(p, ctl, name="release sliding contacts", cundall=0.0, max_steps=max_steps,
+                        equilibrium_every=500, min_steps=5000)  # fmt: skip
         rep = r if rep is None else rep.then(r)
         if not r.converged:
             # Viscous normal damping does not reach the tangential modes, so a last bit of kinetic
@@ -55,7 +67,7 @@ def release_sliding(p: Packing, pressure: float, *, amplitude: float = 1e-3, see
             p.vel[:] = 0.0
             p.omega[:] = 0.0
             p.L_dot[:] = 0.0
-            r = equilibrate(p, ctl, name="quench", cundall=0.0, max_steps=max_steps, check_every=500)
+            r = equilibrate(p, ctl, name="quench", cundall=0.0, max_steps=max_steps, equilibrium_every=500)
             rep = rep.then(r)
         if sliding_count(p.contacts(), p.law.mu) == 0:
             break
@@ -64,9 +76,9 @@ def release_sliding(p: Packing, pressure: float, *, amplitude: float = 1e-3, see
         # 31.6 kPa, force 1.2 times the criterion after 200 000 steps); local damping settles it, and
         # the contacts its creep brings to the Coulomb limit are unloaded below
         rep = rep.then(equilibrate(p, ctl, name="settle after release", cundall=FAST_CUNDALL, max_steps=max_steps,
-                                   check_every=500))  # fmt: skip
+                                   equilibrium_every=500))  # fmt: skip
     if sliding_count(p.contacts(), p.law.mu) > 0:
-        rep = rep.then(unload_sliding(p, pressure, max_steps=max_steps))
+        rep = rep.then(unload_sliding(p, pressure, max_steps=max_steps, inertia=inertia))
     return rep
 
 
@@ -75,8 +87,9 @@ UNLOAD_FRACTION = 1e-5
 
 
 def unload_sliding(p: Packing, pressure: float, *, fraction: float = UNLOAD_FRACTION,
-                   max_steps: int = 100_000, rounds: int = 4) -> StageReport:  # fmt: skip
-    """Last resort of :func:`release_sliding`: unload the few contacts still at ‖T‖ = μN.
+                   max_steps: int = 100_000, rounds: int = 4,
+                   inertia: float = QUASISTATIC_INERTIA) -> StageReport:  # fmt: skip
+    """Last resort of :func:`release_sliding` (in place): unload the few contacts still at ‖T‖ = μN.
 
     Each such T is brought to (1 − ``fraction``) μN, an elastic tangential unloading of
     ``fraction``·μN/K_T (≈ 1e-11 a at 10 kPa).  It unbalances a grain by
@@ -86,19 +99,19 @@ def unload_sliding(p: Packing, pressure: float, *, fraction: float = UNLOAD_FRAC
     measured; if they fail, a viscous relaxation follows, and the contacts that it set
     sliding are unloaded in turn (at most ``rounds`` times).  Measured: it leaves 0
     contacts at the limit where six rounds of agitation left 2–18 (n = 4000 B, C and D
-    states, and the last level of an A cycle), with no relaxation needed.
+    states, and the last level of an A cycle), with no relaxation needed.  Relaxations run under
+    ``pressure`` at inertia number ``inertia``.
     """
-    from beadpack.engine.equilibrium import equilibrium_report
-    from beadpack.engine.hertz import hertz_force
-    from beadpack.engine.network import SLIDING_RTOL
-
+    check_range("pressure", pressure, 0.0, math.inf, low_open=True)
     check_range("fraction", fraction, 0.0, 1e-3, low_open=True)
+    check_range("inertia", inertia, 0.0, math.inf, low_open=True)
+    max_steps = check_int("max_steps", max_steps, 1)
+    rounds = check_int("rounds", rounds, 1, 100)
     t0 = time.perf_counter()
     mu = p.law.mu
     if not (0.0 < mu < math.inf) or p.pair_i.size == 0:
         return StageReport("unload sliding contacts", 0, 0.0, True, 0.0)
-    check_range("rounds", rounds, 1, 100)
-    ctl = CellControl.isotropic(pressure, inertia=QUASISTATIC_INERTIA)
+    ctl = CellControl.isotropic(pressure, inertia=inertia)
     rep = None
     for _ in range(rounds):
         i, j = p.pair_i.astype(np.int64), p.pair_j.astype(np.int64)
@@ -122,6 +135,6 @@ def unload_sliding(p: Packing, pressure: float, *, fraction: float = UNLOAD_FRAC
             break
         # a larger imbalance (a T well past μN): relax, then unload what that relaxation set sliding
         rep = rep.then(equilibrate(p, ctl, name="relax after unloading", cundall=0.0, max_steps=max_steps,
-                                   check_every=500))  # fmt: skip
+                                   equilibrium_every=500))  # fmt: skip
         t0 = time.perf_counter()
     return rep

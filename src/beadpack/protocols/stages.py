@@ -1,7 +1,13 @@
-"""TODO docstring (protocols)."""
+"""The building block of every protocol: one stage of MD to equilibrium (:func:`equilibrate`), its
+:class:`StageReport`, and the recipe constants the series share (docs/protocols.md).
+
+Every stage appends its report to ``packing.meta["stages"]`` and logs a one-line summary at INFO level
+(progress lines every few seconds while it runs), through ``logging.getLogger(__name__)``.
+"""
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import asdict, dataclass
 
@@ -11,25 +17,29 @@ from beadpack.engine.equilibrium import EquilibriumCriteria
 from beadpack.engine.minimize import minimize_enthalpy
 from beadpack.engine.state import Packing
 
-# ---------------------------------------------------------------------------
-# assembly
-# ---------------------------------------------------------------------------
+logger = logging.getLogger(__name__)
 
 #: gas-compression inertia number (fast enough to avoid crystallisation, paper I)
 GAS_INERTIA = 1e-2
-#: r.m.s. velocity per component of the gas, in units of √(a P₀/ρ) with P₀ = 1 kPa
+#: r.m.s. velocity per component of the gas, in units of √(P_v/ρ) with P_v = :data:`GAS_VELOCITY_PRESSURE`
 GAS_VELOCITY = 0.1
+#: the pressure of the gas velocity unit √(P_v/ρ) (Pa): 1 Pa, i.e. 2 cm/s for glass, whatever the diameter
+GAS_VELOCITY_PRESSURE = 1.0
 #: Cundall local damping used in the fast relaxation path (0 = paper-faithful)
 FAST_CUNDALL = 0.7
 #: default inertia number of quasistatic stages (§VII: I ≤ 1e-4; 1e-5 for fragile states)
 QUASISTATIC_INERTIA = 1e-4
 #: factor on the criteria of the loose stages (a jammed network, before its final settling)
 LOOSE_FACTOR = 100.0
+#: default step budget of one equilibration stage
+MAX_STEPS = 2_000_000
+#: seconds between two progress lines of a running stage
+PROGRESS_SECONDS = 5.0
 
 
 @dataclass
 class StageReport:
-    """Cost and outcome of one protocol stage."""
+    """Cost and outcome of one protocol stage (or of several, chained by :meth:`then`)."""
 
     name: str
     steps: int
@@ -48,7 +58,10 @@ class StageReport:
 
 
 def _log_stage(p: Packing, rep: StageReport) -> None:
+    """Record a finished stage in ``p.meta["stages"]`` and log it at INFO level."""
     p.meta.setdefault("stages", []).append(rep.to_dict())
+    logger.info("%s: %d steps, %.1f s, %s, Φ = %.4f", rep.name, rep.steps, rep.seconds,
+                "converged" if rep.converged else "NOT converged", p.phi)  # fmt: skip
 
 
 def equilibrate(
@@ -57,23 +70,27 @@ def equilibrate(
     *,
     name: str = "equilibrate",
     cundall: float = FAST_CUNDALL,
-    max_steps: int = 2_000_000,
-    check_every: int = 500,
+    max_steps: int = MAX_STEPS,
+    equilibrium_every: int = 500,
     criteria: EquilibriumCriteria | None = None,
-    progress: bool = False,
     min_steps: int = 0,
 ) -> StageReport:
-    """Run ``p`` under ``control`` until the equilibrium criteria hold (after at least ``min_steps``)."""
+    """Run ``p`` (in place) under ``control`` until the equilibrium criteria hold (after at least ``min_steps``).
+
+    The criteria are measured every ``equilibrium_every`` steps; progress is logged at INFO level
+    every :data:`PROGRESS_SECONDS`.
+    """
     sim = Simulation(p, control, cundall=cundall, criteria=criteria)
     t0 = time.perf_counter()
     last = [t0]
 
-    def cb(s, eq):
-        if progress and time.perf_counter() - last[0] > 5.0:
+    def progress(s: Simulation) -> None:
+        if logger.isEnabledFor(logging.INFO) and time.perf_counter() - last[0] > PROGRESS_SECONDS:
             last[0] = time.perf_counter()
-            print(f"  [{name}] step {s.p.step}: Φ = {s.p.phi:.4f}, P = {eq.pressure:.4g} Pa, {eq}", flush=True)
+            eq = s.last_equilibrium
+            logger.info("[%s] step %d: Φ = %.4f, P = %.4g Pa, %s", name, s.p.step, s.p.phi, eq.pressure, eq)
 
-    r = sim.relax(max_steps, check_every=check_every, callback=cb, min_steps=min_steps)
+    r = sim.relax(max_steps, equilibrium_every=equilibrium_every, callback=progress, min_steps=min_steps)
     rep = StageReport(
         name, r.steps, time.perf_counter() - t0, r.converged, r.inertia_max,
         r.equilibrium.to_dict() if r.equilibrium else None,
@@ -83,8 +100,8 @@ def equilibrate(
 
 
 def _minimise_and_check(p: Packing, pressure: float, ctl: CellControl, cundall: float, max_steps: int,
-                        progress: bool, rounds: int = 4) -> StageReport:  # fmt: skip
-    """Frictionless finish: enthalpy minimum, then an MD check of at most 50 000 steps, repeated.
+                        rounds: int = 4) -> StageReport:  # fmt: skip
+    """Frictionless finish (in place): enthalpy minimum, then an MD check of at most 50 000 steps, repeated.
 
     A minimiser can stop at a point that MD then leaves along a soft, unstable direction, and
     MD alone creeps for millions of steps in such near-isostatic networks (seen: A0, n = 1000);
@@ -94,13 +111,10 @@ def _minimise_and_check(p: Packing, pressure: float, ctl: CellControl, cundall: 
     for _ in range(rounds):
         t1 = time.perf_counter()
         info = minimize_enthalpy(p, pressure)
-        rep_m = StageReport("enthalpy minimisation", info["evaluations"], time.perf_counter() - t1,
-                            info["success"], 0.0, info)  # fmt: skip
+        rep_m = StageReport("enthalpy minimisation", info.evaluations, time.perf_counter() - t1, info.success, 0.0,
+                            info.to_dict())  # fmt: skip
         _log_stage(p, rep_m)
-        if progress:
-            print(f"  minimised: {info['iterations']} iterations, {rep_m.seconds:.1f} s", flush=True)
-        check = equilibrate(p, ctl, name="equilibrate mu=0", cundall=cundall, max_steps=min(max_steps, 50_000),
-                            progress=progress)  # fmt: skip
+        check = equilibrate(p, ctl, name="equilibrate mu=0", cundall=cundall, max_steps=min(max_steps, 50_000))
         rep = rep_m.then(check) if rep is None else rep.then(rep_m).then(check)
         if check.converged:
             break

@@ -1,4 +1,8 @@
-"""TODO docstring (protocols)."""
+"""Series C: an equilibrated A packing "vibrated" (dilated, agitated, recompressed; §III, paper I).
+
+Our idealised recipe (:class:`CRecipe`, **[choice]** in docs/protocols.md); :func:`vibrate` applies it
+in place and returns one :class:`~beadpack.protocols.stages.StageReport` for its three stages.
+"""
 
 from __future__ import annotations
 
@@ -8,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from beadpack.core.validate import check_range
+from beadpack.core.validate import check_int, check_range
 from beadpack.engine.cell import CellControl
 from beadpack.engine.contact_law import ContactLaw
 from beadpack.engine.dynamics import Simulation
@@ -18,15 +22,12 @@ from beadpack.protocols.compression import set_friction
 from beadpack.protocols.stages import (
     FAST_CUNDALL,
     LOOSE_FACTOR,
+    MAX_STEPS,
     QUASISTATIC_INERTIA,
     StageReport,
     _log_stage,
     equilibrate,
 )
-
-# ---------------------------------------------------------------------------
-# series
-# ---------------------------------------------------------------------------
 
 
 @dataclass
@@ -48,15 +49,30 @@ class CRecipe:
     inertia: float = 1e-3
     zeta: float | None = 0.05
 
+    def __post_init__(self) -> None:
+        check_range("dilation", self.dilation, 0.0, 1.0, low_open=True)
+        check_range("agitation", self.agitation, 0.0, math.inf)
+        check_range("duration", self.duration, 0.0, math.inf)
+        check_range("mu_agitation", self.mu_agitation, 0.0, math.inf, allow_inf=True)
+        check_range("inertia", self.inertia, 0.0, math.inf, low_open=True)
+        if self.zeta is not None:
+            check_range("zeta", self.zeta, 0.0, math.inf)
 
-def vibrate(p: Packing, pressure: float, recipe: CRecipe, *, seed: int = 0, cundall: float = FAST_CUNDALL,
-            progress: bool = False) -> list:  # fmt: skip
+
+def vibrate(p: Packing, pressure: float, recipe: CRecipe | None = None, *, seed: int = 0,
+            cundall: float = FAST_CUNDALL, inertia: float = QUASISTATIC_INERTIA,
+            max_steps: int = MAX_STEPS) -> StageReport:  # fmt: skip
     """Series C from an A packing (in place): dilation, agitation, recompression (see :class:`CRecipe`).
 
     The recompression runs under the paper's dynamics until the criteria hold within a factor 100,
-    then Cundall damping ``cundall`` (0: viscous only) settles it, as in :func:`compress_gas`.
+    then Cundall damping ``cundall`` (0: viscous only) settles it at inertia number ``inertia``, as in
+    :func:`~beadpack.protocols.gas.jam`.  ``max_steps`` is the budget of each of those two stages.
+    Returns the report of the three stages together (each is also in ``p.meta["stages"]``).
     """
-    reports = []
+    recipe = CRecipe() if recipe is None else recipe
+    check_range("pressure", pressure, 0.0, math.inf, low_open=True)
+    check_range("inertia", inertia, 0.0, math.inf, low_open=True)
+    max_steps = check_int("max_steps", max_steps, 1)
     rng = np.random.default_rng([seed, 0xC])
     f = 1.0 + recipe.dilation
     p.pos *= f
@@ -67,7 +83,6 @@ def vibrate(p: Packing, pressure: float, recipe: CRecipe, *, seed: int = 0, cund
     p.h_prev[:] = 0.0
     zeta_settle = p.law.zeta
     if recipe.zeta is not None:
-        check_range("zeta", recipe.zeta, 0.0, math.inf)
         p.law = ContactLaw(mu=p.law.mu, zeta=recipe.zeta)
     set_friction(p, recipe.mu_agitation)
     v = recipe.agitation * math.sqrt(pressure / p.material.rho)
@@ -75,34 +90,21 @@ def vibrate(p: Packing, pressure: float, recipe: CRecipe, *, seed: int = 0, cund
     p.vel -= p.vel.mean(axis=0)
     p.omega[:] = 0.0
     p.nbr_pos = None  # force a list rebuild at the new scale
+    p.integrator = None  # and new cell parameters
     p.cell_gain = None
     sim = Simulation(p, CellControl.fixed())
     tau = math.sqrt(float(p.mass.mean()) / (p.diameter * pressure))
     nsteps = int(recipe.duration * tau / p.dt) + 1
     t0 = time.perf_counter()
     r = sim.run(nsteps)
-    rep = StageReport("vibrate: agitation", nsteps, time.perf_counter() - t0, True, r.inertia_max)
-    _log_stage(p, rep)
-    reports.append(rep)
+    agitation = StageReport("vibrate: agitation", nsteps, time.perf_counter() - t0, True, r.inertia_max)
+    _log_stage(p, agitation)
     set_friction(p, 0.3)
-    reports.append(
-        equilibrate(
-            p,
-            CellControl.isotropic(pressure, inertia=recipe.inertia),
-            name="vibrate: recompress",
-            cundall=0.0,
-            criteria=EquilibriumCriteria().scaled(LOOSE_FACTOR),
-            progress=progress,
-        )  # fmt: skip
-    )
+    recompress = equilibrate(
+        p, CellControl.isotropic(pressure, inertia=recipe.inertia), name="vibrate: recompress", cundall=0.0,
+        max_steps=max_steps, criteria=EquilibriumCriteria().scaled(LOOSE_FACTOR),
+    )  # fmt: skip
     p.law = ContactLaw(mu=p.law.mu, zeta=zeta_settle)
-    reports.append(
-        equilibrate(
-            p,
-            CellControl.isotropic(pressure, inertia=QUASISTATIC_INERTIA),
-            name="vibrate: settle",
-            cundall=cundall,
-            progress=progress,
-        )  # fmt: skip
-    )
-    return reports
+    settle = equilibrate(p, CellControl.isotropic(pressure, inertia=inertia), name="vibrate: settle", cundall=cundall,
+                         max_steps=max_steps)  # fmt: skip
+    return StageReport("vibrate", 0, 0.0, True, 0.0).then(agitation).then(recompress).then(settle)

@@ -1,4 +1,8 @@
-"""TODO docstring (analysis)."""
+"""Coordination numbers and force indeterminacy (§III, eqs. 19–21, App. E): z, z*, x_k, z**, H, Δz*².
+
+Functions of the backbone contacts and the rattler mask of a
+:class:`~beadpack.engine.network.ContactNetwork`, or of plain numbers.
+"""
 
 from __future__ import annotations
 

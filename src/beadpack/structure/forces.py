@@ -1,4 +1,10 @@
-"""TODO docstring (analysis)."""
+"""Statistics of the normal and tangential contact forces (§III, eqs. 17–18): Z(α), Z̃(5/3), the pdf of N/⟨N⟩.
+
+Two Z̃(5/3) exist and are easily confused (docs/analysis.md, docs/estimates.md):
+``form="printed"`` is eq. (18) as printed, factor 5/6 on r²/α_T (the ``analyse`` record's
+``Zt_5_3``); ``form="exact"`` has factor 1, the sum that makes B^e/Z̃ the exact Reuss bound of
+the stiffness matrix (the moduli record's ``Z_tilde_5_3``).
+"""
 
 from __future__ import annotations
 
@@ -6,7 +12,11 @@ import math
 
 import numpy as np
 
+from beadpack.core.errors import ParameterError
 from beadpack.core.validate import check_range
+
+#: forms of Z̃(5/3): "printed" is eq. (18), factor 5/6; "exact" the Reuss sum of the stiffness matrix, factor 1
+Z_TILDE_FORMS = ("printed", "exact")
 
 # ---------------------------------------------------------------------------
 # force distribution (eqs. 17–18)
@@ -24,14 +34,22 @@ def reduced_moment(N: np.ndarray, alpha: float) -> float:
     return float(np.mean(N**alpha) / mean**alpha)
 
 
-def reduced_moment_tilde(N: np.ndarray, T_norm: np.ndarray, alpha_T: float) -> float:
-    """Z̃(5/3) = <N^{5/3} (1 + 5 r_TN² / (6 α_T))> / <N>^{5/3}, r_TN = |T|/N, eq. (18)."""
+def reduced_moment_tilde(N: np.ndarray, T_norm: np.ndarray, alpha_T: float, form: str = "printed") -> float:
+    """Z̃(5/3) = <N^{5/3} (1 + f r_TN² / α_T)> / <N>^{5/3}, r_TN = |T|/N.
+
+    ``form="printed"``: f = 5/6, eq. (18) as printed (the ``analyse`` key ``Zt_5_3``);
+    ``form="exact"``: f = 1, the exact Reuss sum (module doc).
+    """
+    if form not in Z_TILDE_FORMS:
+        raise ParameterError(f"form = {form!r} is not one of {list(Z_TILDE_FORMS)}")
     N = np.asarray(N, dtype=float)
     if N.size == 0 or N.mean() <= 0.0:
         return math.nan
     check_range("alpha_T", alpha_T, 0.0, math.inf, low_open=True)
     r = np.divide(np.asarray(T_norm, dtype=float), N, out=np.zeros_like(N), where=N > 0.0)
-    return float(np.mean(N ** (5.0 / 3.0) * (1.0 + 5.0 * r**2 / (6.0 * alpha_T))) / N.mean() ** (5.0 / 3.0))
+    if form == "printed":
+        return float(np.mean(N ** (5.0 / 3.0) * (1.0 + 5.0 * r**2 / (6.0 * alpha_T))) / N.mean() ** (5.0 / 3.0))
+    return float(np.mean(N ** (5.0 / 3.0) * (1.0 + r**2 / alpha_T)) / N.mean() ** (5.0 / 3.0))
 
 
 def force_pdf(N: np.ndarray, bins: int = 60, x_max: float = 6.0) -> tuple[np.ndarray, np.ndarray, float]:

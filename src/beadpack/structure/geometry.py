@@ -1,4 +1,8 @@
-"""TODO docstring (analysis)."""
+"""Geometry of a packing beyond its contacts: neighbour pairs, z(h) (paper I), the fabric ⟨n⊗n⟩, Steinhardt Q6.
+
+Neighbours come from a periodic ``cKDTree`` (minimum image through ``boxsize``); the fabric is
+taken over the contacts it is given (the backbone, in :func:`~beadpack.structure.microstructure.analyse`).
+"""
 
 from __future__ import annotations
 
@@ -21,11 +25,8 @@ except ImportError:  # pragma: no cover - older scipy
         return _sph_harm(m, n, phi, theta)
 
 
-
 #: bond cutoff of the Q6 analysis, in units of R_i + R_j (first-shell minimum)
 DEFAULT_Q6_CUTOFF = 1.2
-
-
 
 #: reduced gaps h of the default z(h) curve: quarter decades from 1e-6 to 0.1
 DEFAULT_GAPS = np.logspace(-6.0, -1.0, 21)

@@ -1,7 +1,7 @@
 """Microstructure of a packing: Φ, z, z*, x0, x_k, z**, H, Z(α) and more (§III).
 
-Every function takes a :class:`~beadpack.state.Packing` (or its
-:class:`~beadpack.state.Contacts`, or plain arrays) and returns plain numbers or
+Every function takes a :class:`~beadpack.engine.state.Packing` (or its
+:class:`~beadpack.engine.state.Contacts`, or plain arrays) and returns plain numbers or
 arrays; :func:`analyse` gathers everything into one JSON-ready record whose keys
 are documented there and in ``docs/analysis.md``.
 
@@ -9,8 +9,9 @@ Conventions (paper I, paper III §III and App. E):
 
 * *force-carrying contacts* are pairs with ``N > force_tol`` (``force_tol = 0``
   by default, so every overlapping pair counts);
-* *rattlers* are found iteratively (:func:`rattlers`); the *backbone* is the set
-  of force-carrying contacts between two non-rattlers;
+* *rattlers* are found iteratively (:func:`~beadpack.engine.network.rattlers`); the
+  *backbone* is the set of force-carrying contacts between two non-rattlers; both come
+  from one :class:`~beadpack.engine.network.ContactNetwork` per state (``network=``);
 * ``z = 2 N_c / n`` counts backbone contacts over **all** n grains, so that
   ``z* = z/(1-x0)`` is the mean number of contacts of a backbone grain
   (in exact equilibrium rattlers carry no force and the two counts agree);
@@ -26,14 +27,14 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from beadpack.core.errors import ParameterError
 from beadpack.core.validate import check_range
 from beadpack.engine.network import (
-    backbone_contacts,
-    is_frictional,
+    ContactNetwork,
     mobilization,
     mobilization_histogram,
     mobilized_fraction,
-    rattlers,
+    network_of,
     sliding_count,
 )
 from beadpack.engine.state import Packing
@@ -70,20 +71,39 @@ def _list(a) -> list:
     return [_num(v) for v in np.asarray(a, dtype=float).ravel()]
 
 
+def _resolve_network(
+    packing: Packing, network: ContactNetwork | None, frictional: bool | None, force_tol: float | None
+) -> ContactNetwork:
+    """The network to analyse: ``network`` (``frictional``/``force_tol``, if given, must agree) or a new one."""
+    if network is None:
+        return ContactNetwork.of(packing, frictional=frictional, force_tol=0.0 if force_tol is None else force_tol)
+    net = network_of(packing, network, frictional=frictional)
+    if force_tol is not None and check_range("force_tol", force_tol, 0.0, math.inf) != net.force_tol:
+        raise ParameterError(
+            f"force_tol = {force_tol!r} differs from the network's {net.force_tol!r}: pass one or the other"
+        )
+    return net
+
+
 def analyse(
     packing: Packing,
     series: str | None = None,
     *,
+    network: ContactNetwork | None = None,
     frictional: bool | None = None,
-    force_tol: float = 0.0,
+    force_tol: float | None = None,
     gaps: Sequence[float] | np.ndarray = DEFAULT_GAPS,
     q6_cutoff: float = DEFAULT_Q6_CUTOFF,
     mobilization_threshold: float = 0.99,
 ) -> dict:
     """Every state variable of §III for one packing, as a JSON-ready record.
 
+    ``network``: the state's :class:`~beadpack.engine.network.ContactNetwork`, built here
+    (``ContactNetwork.of(packing, frictional=frictional, force_tol=force_tol or 0)``) if not
+    given; ``frictional`` and ``force_tol``, when also given, must be the network's.
     ``frictional`` selects the rattler rule (< 2 contacts with friction, < 4
     without) and the H formula; by default it is ``packing.law.mu > 0``.
+    ``force_tol`` (N, default 0): contacts with N ≤ force_tol carry no force.
     All values are plain ``float``/``int``/``str``/``list``; an undefined value
     (e.g. mobilization when μ = 0) is ``None``.  Force statistics use the
     backbone contacts.
@@ -97,7 +117,8 @@ def analyse(
     indeterminacy, eq. (21) if frictional else the frictionless count (eq. 19) ·
     ``H_per_dof`` H/[6n(1-x0)] · ``H_frictional``, ``H_frictionless`` both formulas ·
     ``dz2_star`` Δz*² (App. E) · ``dz2_star_rel`` Δz*²/z*² ·
-    ``Z_1_3``, ``Z_2``, ``Z_5_3`` Z(α), eq. (17) · ``Zt_5_3`` Z̃(5/3), eq. (18) ·
+    ``Z_1_3``, ``Z_2``, ``Z_5_3`` Z(α), eq. (17) · ``Zt_5_3`` Z̃(5/3) of eq. (18) as
+    printed, factor 5/6 on r²/α_T (not the moduli record's ``Z_tilde_5_3``, factor 1) ·
     ``mean_N`` <N> (N) · ``mobilized_fraction`` fraction with |T|/(μN) > 0.99 ·
     ``mean_mobilization`` <|T|/(μN)> · ``mobilization_edges``, ``mobilization_hist``
     histogram (fractions) · ``n_sliding`` backbone contacts with |T| ≥ μN(1-1e-9) ·
@@ -110,16 +131,12 @@ def analyse(
     ``n_backbone_contacts`` · ``n_rattlers`` · ``mu`` (None for ∞) · ``frictional`` ·
     ``series`` (argument, else ``packing.meta['series']``, else None) · ``seed``.
     """
-    check_range("force_tol", force_tol, 0.0, math.inf)
     check_range("mobilization_threshold", mobilization_threshold, 0.0, 1.0)
+    net = _resolve_network(packing, network, frictional, force_tol)
     n = packing.n
     mu = float(packing.law.mu)
-    fr = is_frictional(packing) if frictional is None else bool(frictional)
-
-    allc = packing.contacts()
-    allc = allc.subset(allc.N > force_tol)
-    ratt = rattlers(allc, n, frictional=fr, force_tol=force_tol)
-    back = backbone_contacts(allc, ratt, force_tol=force_tol)
+    fr = net.frictional
+    allc, ratt, back = net.carrying, net.rattlers, net.backbone
 
     x_k = connectivity_distribution(back, ratt)
     x0 = float(np.count_nonzero(ratt)) / n
@@ -166,7 +183,7 @@ def analyse(
         "Z_1_3": _num(reduced_moment(N, 1.0 / 3.0)),
         "Z_2": _num(reduced_moment(N, 2.0)),
         "Z_5_3": _num(reduced_moment(N, 5.0 / 3.0)),
-        "Zt_5_3": _num(reduced_moment_tilde(N, t_norm, packing.material.alpha_T)),
+        "Zt_5_3": _num(reduced_moment_tilde(N, t_norm, packing.material.alpha_T, form="printed")),
         "mean_N": _num(N.mean()) if N.size else None,
         "mobilized_fraction": _num(mobilized_fraction(back, mu, mobilization_threshold)),
         "mean_mobilization": _num(mob.mean()) if mob.size and mu > 0.0 else None,

@@ -1,16 +1,79 @@
-"""TODO docstring (campaign)."""
+"""Where a campaign's steps run: in-process, in a local process pool, or on a dask.distributed cluster.
+
+Every executor has ``submit(fn, *args) -> Future``, ``slots`` (how many steps it runs at once),
+``label`` (for the log) and ``close(cancel=False)``.
+
+Pool workers die with their parent.  A worker of :class:`_PoolExecutor` is a child of the
+campaign's process; if that process is killed (``kill -9``, the OOM killer), the worker must not
+go on writing steps into the output folder, nor idle forever.  Its initializer
+(:func:`_worker_init`) therefore
+
+* asks Linux for a parent-death signal, ``prctl(PR_SET_PDEATHSIG, SIGKILL)``: the kernel kills
+  the worker as soon as its parent dies;
+* starts a watchdog thread that polls ``os.getppid()`` against the parent's pid and leaves with
+  ``os._exit`` (no cleanup, no write) when they differ: the same guarantee where prctl is not
+  available, and a second line of defence where it is.
+
+A worker killed in the middle of a write leaves at most a ``*.tmp-*`` file, which the next run
+removes (:func:`beadpack.io.atomic.remove_stale_temporaries`); the step has no record, so it runs
+again.
+"""
 
 from __future__ import annotations
 
+import logging
 import os
+import signal
+import sys
+import threading
 
 from beadpack.core.errors import ParameterError
+from beadpack.core.validate import check_int, check_range
 from beadpack.study.spec import CampaignError
-from beadpack.study.steps import _worker_init
+from beadpack.study.steps import _limit_threads
 
-# ---------------------------------------------------------------------------
-# executors: in-process, local process pool, dask.distributed
-# ---------------------------------------------------------------------------
+logger = logging.getLogger(__name__)
+
+#: seconds between two checks of the watchdog thread of a pool worker
+WATCHDOG_SECONDS = 0.2
+#: exit status of a worker whose parent died
+ORPHAN_EXIT = 70
+#: most local worker processes (``workers``)
+MAX_WORKERS = 4096
+#: ``PR_SET_PDEATHSIG`` of ``<linux/prctl.h>``
+_PR_SET_PDEATHSIG = 1
+
+
+def _set_parent_death_signal() -> bool:
+    """Linux only: have the kernel send SIGKILL to this process when its parent dies; True if set."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
+    except (OSError, AttributeError):  # pragma: no cover - no libc / no prctl
+        return False
+
+
+def _watchdog(parent_pid: int, period: float) -> None:
+    import time
+
+    while True:
+        if os.getppid() != parent_pid:
+            os._exit(ORPHAN_EXIT)  # no cleanup handlers, no buffered output, no write
+        time.sleep(period)
+
+
+def _worker_init(parent_pid: int) -> None:
+    """Initializer of a pool worker: die with the parent (prctl and a watchdog), one numba thread."""
+    _set_parent_death_signal()
+    if os.getppid() != parent_pid:  # the parent died before the signal was armed
+        os._exit(ORPHAN_EXIT)
+    threading.Thread(target=_watchdog, args=(parent_pid, WATCHDOG_SECONDS), name="beadpack-watchdog",
+                     daemon=True).start()  # fmt: skip
+    _limit_threads()
 
 
 class _SerialExecutor:
@@ -37,9 +100,9 @@ class _PoolExecutor:
         from concurrent.futures import ProcessPoolExecutor
 
         # spawn: a clean interpreter per worker (forking a process whose numba or
-        # progress threads are running is unsafe)
+        # progress threads are running is unsafe); its parent is this process
         self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
-                                         initializer=_worker_init)  # fmt: skip
+                                         initializer=_worker_init, initargs=(os.getpid(),))  # fmt: skip
         self.slots = workers
         self.label = f"local process pool, {workers} worker(s)"
 
@@ -79,13 +142,27 @@ class _DaskExecutor:
         self._client.close()
 
 
-def _make_executor(scheduler: str | None, workers: int | None, timeout: float):
-    if scheduler:
+def default_workers() -> int:
+    """The usable cores of this process (the default pool size)."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def check_executor_options(scheduler: str | None, workers: int | None, timeout: float) -> int | None:
+    """Validate the executor options before anything runs; returns the pool size (None with a scheduler)."""
+    check_range("scheduler_timeout", timeout, 0.0, 3600.0, low_open=True)
+    if scheduler is not None:
         if not isinstance(scheduler, str) or "://" not in scheduler:
             raise CampaignError(f"scheduler = {scheduler!r} must be an address like tcp://HOST:PORT")
-        return _DaskExecutor(scheduler, timeout)
+        return None
     if workers is None:
-        workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
-        raise ParameterError(f"workers = {workers!r} must be an integer >= 0 (0 = in-process)")
+        return default_workers()
+    if isinstance(workers, str):
+        raise ParameterError(f"workers = {workers!r} must be an integer (allowed range [0, {MAX_WORKERS}])")
+    return check_int("workers", workers, 0, MAX_WORKERS)
+
+
+def _make_executor(scheduler: str | None, workers: int | None, timeout: float):
+    workers = check_executor_options(scheduler, workers, timeout)
+    if scheduler:
+        return _DaskExecutor(scheduler, timeout)
     return _SerialExecutor() if workers == 0 else _PoolExecutor(workers)

@@ -1,4 +1,12 @@
-"""TODO docstring (campaign)."""
+"""The plan of a campaign: every sample's chain of steps, in submission order.
+
+:func:`build_plan` turns a :class:`~beadpack.study.spec.CampaignSpec` into a list of task dicts,
+one per step: per series and sample, the preparation (``L00_prep``), then at each pressure level
+the pressure step (``LNN_pressure``, which needs the previous state) and the level's measurements
+(:meth:`~beadpack.study.spec.CampaignSpec.measurements`, which need only that level's state).  A
+task is JSON-able (it pickles to any worker) and names its record and state files relative to the
+output folder, so the plan alone says which steps are done.
+"""
 
 from __future__ import annotations
 
@@ -23,8 +31,6 @@ def build_plan(spec: CampaignSpec) -> list[dict]:
     """
     plan: list[dict] = []
     sd = spec.to_dict()
-    mo = spec.measure["moduli"]
-    tr = spec.measure["triaxial"]
     for series in spec.series:
         for k, seed in enumerate(spec.seeds, start=1):
             base = _sample_dir(series, k)
@@ -45,13 +51,6 @@ def build_plan(spec: CampaignSpec) -> list[dict]:
                 st = f"states/{base}/L{lev:02d}.h5"
                 prev = step("pressure", lev, [prev], P, branch, prev_state, st)
                 prev_state = st
-                if spec.measure["analyse"]:
-                    step("analyse", lev, [prev], P, branch, st)
-                if mo is not None:
-                    step("moduli", lev, [prev], P, branch, st)
-                    if series in mo["frictionless_series"]:
-                        step("moduli_frictionless", lev, [prev], P, branch, st)
-                if tr is not None and (tr["at"] is None or any(abs(P - q) <= 1e-6 * q for q in tr["at"])):
-                    if branch != "down" or tr["at"] is not None:
-                        step("triaxial", lev, [prev], P, branch, st)
+                for kind in spec.measurements(series, P, branch):
+                    step(kind, lev, [prev], P, branch, st)
     return plan

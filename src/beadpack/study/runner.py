@@ -1,8 +1,8 @@
 """Campaigns: series × samples × pressure levels as resumable task chains (the paper's study, §III–VI).
 
-A campaign is described once in a TOML file (:func:`load_spec`, format in
+A campaign is described once in a TOML file (:func:`beadpack.study.spec.load_spec`, format in
 ``docs/campaigns.md``) and run by :func:`run_campaign`.  Every sample's path is a
-chain of steps::
+chain of steps (:func:`beadpack.study.plan.build_plan`)::
 
     L00_prep → L01_pressure → L01_analyse, L01_moduli[, L01_moduli_frictionless, L01_triaxial]
              → L02_pressure → ...
@@ -10,12 +10,19 @@ chain of steps::
 A measurement step only reads its level's state, so it runs beside the next
 pressure step.  Steps run in a local process pool (one worker per core,
 numba limited to one thread each), in-process (``workers=0``), or on a
-dask.distributed cluster (``scheduler="tcp://HOST:PORT"``).  Each finished step
-is checkpointed atomically: the state (HDF5, :func:`beadpack.io.save_packing`)
+dask.distributed cluster (``scheduler="tcp://HOST:PORT"``); see
+:mod:`beadpack.study.executors` (pool workers die with this process).  Each finished step
+is checkpointed atomically: the state (HDF5, :func:`beadpack.io.hdf5.save_packing`)
 first, then the step record (JSON), which marks the step done.  A rerun of the
 same spec skips every step with a record; a changed spec is refused unless
-``new_output=True``.  The results are one tidy table (a row per sample, level and
-moduli variant) and a summary (mean and s.d. over samples), as Parquet and CSV.
+``new_output=True``.  One run at a time holds an output folder (a lock on
+``campaign.lock``), and each run first removes the temporary files that killed writers left
+anywhere in it.  The results are one tidy table (a row per sample, level and
+moduli variant) and a summary (mean and s.d. over samples), as Parquet and CSV
+(:mod:`beadpack.study.tables`).
+
+Everything a run logs goes to ``OUTPUT/campaign.log`` and to the ``beadpack.study.runner``
+logger (INFO).
 """
 
 from __future__ import annotations
@@ -23,6 +30,7 @@ from __future__ import annotations
 import dataclasses
 import datetime as _dt
 import json
+import logging
 import os
 import time
 import traceback
@@ -30,11 +38,15 @@ import warnings
 from pathlib import Path
 from typing import Any
 
-from beadpack.study.executors import _make_executor
+from beadpack.core.errors import ParameterError
+from beadpack.core.validate import check_grain_count, check_output_path
+from beadpack.study.executors import _make_executor, check_executor_options
 from beadpack.study.plan import _sample_dir, build_plan
-from beadpack.study.spec import _STATE_KINDS, CampaignError, CampaignSpec, load_spec, spec_hash
+from beadpack.study.spec import _STATE_KINDS, CampaignError, CampaignSpec, read_spec, spec_hash
 from beadpack.study.steps import _run_step, code_fingerprint
 from beadpack.study.tables import write_tables
+
+logger = logging.getLogger(__name__)
 
 # ---------------------------------------------------------------------------
 # output folder, log, resume
@@ -42,6 +54,8 @@ from beadpack.study.tables import write_tables
 
 
 class _Log:
+    """Appends stamped lines to ``campaign.log`` and logs them (INFO, WARNING for ``WARNING …``)."""
+
     def __init__(self, path: Path):
         self.path = path
 
@@ -49,10 +63,23 @@ class _Log:
         stamp = _dt.datetime.now().isoformat(timespec="seconds")
         with open(self.path, "a", encoding="utf-8") as f:
             f.write(f"{stamp} {msg}\n")
+        logger.log(logging.WARNING if msg.startswith(("WARNING", "FAIL")) else logging.INFO, "%s", msg)
 
 
 def _is_campaign_folder(folder: Path) -> bool:
     return (folder / "campaign.json").is_file()
+
+
+def _read_meta(out: Path) -> dict:
+    try:
+        meta = json.loads((out / "campaign.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise CampaignError(
+            f"output folder {out}: campaign.json cannot be read ({exc}); choose another output"
+        ) from None
+    if not isinstance(meta, dict) or meta.get("format") != "beadpack-campaign":
+        raise CampaignError(f"output folder {out}: campaign.json is not a beadpack campaign; choose another output")
+    return meta
 
 
 def _next_free(folder: Path) -> Path:
@@ -77,10 +104,10 @@ def _open_output(spec: CampaignSpec, h: str, new_output: bool, spec_text: str | 
     if occupied:
         if not _is_campaign_folder(out):
             raise CampaignError(f"output folder {out} is not empty and holds no campaign; choose another output")
-        old = json.loads((out / "campaign.json").read_text())
+        old = _read_meta(out)
         if old.get("hash") != h:
             raise CampaignError(
-                f"output folder {out} holds a campaign with a different spec (hash {old.get('hash', '?')[:12]} "
+                f"output folder {out} holds a campaign with a different spec (hash {str(old.get('hash', '?'))[:12]} "
                 f"≠ {h[:12]}); rerun with --new-output to write to a new folder"
             )
         return out, True
@@ -96,14 +123,42 @@ def _open_output(spec: CampaignSpec, h: str, new_output: bool, spec_text: str | 
     return out, False
 
 
+class _FolderLock:
+    """An exclusive lock on ``OUTPUT/campaign.lock`` for one run (released when the process dies)."""
+
+    def __init__(self, out: Path):
+        self.path = out / "campaign.lock"
+        self._fd: int | None = None
+
+    def __enter__(self) -> _FolderLock:
+        import fcntl
+
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            raise CampaignError(
+                f"output folder {self.path.parent} is in use by another run of this campaign; wait for it to end "
+                "(or kill it) and rerun to resume"
+            ) from None
+        except OSError as exc:  # a file system without locks: run unlocked, and say so
+            logger.warning("cannot lock %s (%s): make sure no other run uses this folder", self.path, exc)
+        self._fd = fd
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._fd is not None:
+            os.close(self._fd)  # closing releases the lock
+            self._fd = None
+
+
 def _clean_stale(out: Path) -> int:
-    # temporary files of writers killed mid-write (beadpack.io.temporary_path)
-    k = 0
-    for sub in ("states", "steps"):
-        for f in (out / sub).rglob("*.tmp-*") if (out / sub).is_dir() else ():
-            f.unlink(missing_ok=True)
-            k += 1
-    return k
+    """Remove the temporary files (``*.tmp-*``) that writers killed mid-write left anywhere in the
+    output folder (states, steps, triaxial outputs, tables, campaign.json); returns how many."""
+    from beadpack.io.atomic import remove_stale_temporaries
+
+    return remove_stale_temporaries(out, recursive=True)
 
 
 def _step_done(out: Path, task: dict) -> bool:
@@ -171,8 +226,11 @@ def run_campaign(
     (the output folder must be visible to every worker at the same path).
     ``new_output``: write to a new folder (``OUTPUT-2``, ...) instead of refusing
     when the output folder holds a different spec.  ``output`` overrides the
-    spec's folder.  Raises :class:`SpecError` or :class:`CampaignError` before
-    anything is written when the spec or the scheduler is bad.
+    spec's folder.  Raises :class:`SpecError`, :class:`~beadpack.core.errors.ParameterError`
+    or :class:`CampaignError` before anything is written when the spec, the options, the
+    output folder or the scheduler is bad.  Memory: the local pool holds up to ``workers``
+    packings of ``n`` grains at once, so ``n`` is checked against this machine's memory with
+    ``workers`` copies.
 
     The returned dict: ``output`` (folder), ``resumed``, ``steps`` (total),
     ``skipped``, ``ran``, ``failed``, ``seconds``, ``results`` / ``summary``
@@ -183,54 +241,98 @@ def run_campaign(
     if isinstance(spec_path, CampaignSpec):
         spec = spec_path
     else:
-        spec = load_spec(spec_path)
-        spec_text = Path(spec_path).read_text()
+        spec, spec_text = read_spec(spec_path)
     if output is not None:
-        spec = dataclasses.replace(spec, output=str(Path(output).resolve()))
+        try:
+            spec = dataclasses.replace(spec, output=str(Path(output).expanduser().resolve()))
+        except (OSError, RuntimeError, ValueError) as exc:
+            raise ParameterError(f"output = {output} cannot be used ({exc})") from None
+    pool = check_executor_options(scheduler, workers, scheduler_timeout)
+    if pool:  # each local worker holds one packing at a time
+        try:
+            check_grain_count("n", spec.n, copies=pool)
+        except ParameterError as exc:
+            raise CampaignError(f"{spec.source}: {exc} (with {pool} local worker(s), a packing each)") from None
+    check_output_path(spec.output_path, kind="dir", resume=True, parents=True, name="output")
     h = spec_hash(spec)
     plan = build_plan(spec)
     ex = _make_executor(scheduler, workers, scheduler_timeout)  # fails before anything is written
     try:
         out, resumed = _open_output(spec, h, new_output, spec_text)
-        log = _Log(out / "campaign.log")
-        stale = _clean_stale(out)
-        head = f"START campaign {spec.name!r} hash {h[:12]} ({len(plan)} steps) on {ex.label}"
-        head += " (resume)" if resumed else ""
-        log(head + (f"; removed {stale} stale temporary file(s)" if stale else ""))
-        old_code = json.loads((out / "campaign.json").read_text()).get("code")
-        if resumed and old_code and old_code != code_fingerprint():
-            msg = (
-                f"beadpack's code changed since this campaign started ({old_code[:12]} -> "
-                f"{code_fingerprint()[:12]}): new steps use the new code; each step record keeps its code hash"
-            )
-            log("WARNING " + msg)
-            warnings.warn(msg, stacklevel=2)
-        done = {t["id"] for t in plan if _step_done(out, t)}
-        n_skip = len(done)
-        for t in plan:
-            if t["id"] in done:
-                log(f"SKIP {t['id']} (done)")
-        stats = _drive(ex, plan, done, out, log, spec, progress)
-    except KeyboardInterrupt:
+        with _FolderLock(out):
+            stats, n_skip = _run_locked(ex, spec, h, plan, out, resumed, progress)
+    except BaseException:  # KeyboardInterrupt, a failed open: no step is left running
         ex.close(cancel=True)
         raise
-    else:
-        ex.close()
+    ex.close()
     if stats["failed"]:
         first = stats["failed"][0]
-        log(f"END with {len(stats['failed'])} failed step(s)")
+        _Log(out / "campaign.log")(f"END with {len(stats['failed'])} failed step(s)")
         raise CampaignError(
             f"{len(stats['failed'])} step(s) failed, first {first[0]}: {first[1]}; finished steps are checkpointed "
             f"in {out}: rerun the same command to resume (log: {out / 'campaign.log'})"
         )
     tables = write_tables(out, spec, plan)
     secs = time.perf_counter() - t_start
-    log(f"END all {len(plan)} steps done ({n_skip} skipped, {stats['ran']} run) in {secs:.1f} s; "
-        f"{tables['rows']} table rows")  # fmt: skip
+    _Log(out / "campaign.log")(f"END all {len(plan)} steps done ({n_skip} skipped, {stats['ran']} run) in "
+                               f"{secs:.1f} s; {tables['rows']} table rows")  # fmt: skip
     return {
         "output": str(out), "resumed": resumed, "steps": len(plan), "skipped": n_skip, "ran": stats["ran"],
         "failed": 0, "seconds": secs, "backend": ex.label, **tables,
     }  # fmt: skip
+
+
+def _run_locked(ex, spec: CampaignSpec, h: str, plan: list[dict], out: Path, resumed: bool,
+                progress: bool) -> tuple[dict, int]:  # fmt: skip
+    """The part of a run that holds the folder's lock: clean, log the start, skip what is done, drive."""
+    log = _Log(out / "campaign.log")
+    stale = _clean_stale(out)
+    head = f"START campaign {spec.name!r} hash {h[:12]} ({len(plan)} steps) on {ex.label}"
+    head += " (resume)" if resumed else ""
+    log(head + (f"; removed {stale} stale temporary file(s)" if stale else ""))
+    old_code = _read_meta(out).get("code")
+    if resumed and old_code and old_code != code_fingerprint():
+        msg = (
+            f"beadpack's code changed since this campaign started ({str(old_code)[:12]} -> "
+            f"{code_fingerprint()[:12]}): new steps use the new code; each step record keeps its code hash"
+        )
+        log("WARNING " + msg)
+        warnings.warn(msg, stacklevel=3)
+    done = {t["id"] for t in plan if _step_done(out, t)}
+    for t in plan:
+        if t["id"] in done:
+            log(f"SKIP {t['id']} (done)")
+    if resumed:
+        log(_resume_line(spec, plan, done))
+    n_skip = len(done)  # before _drive adds the steps it runs
+    return _drive(ex, plan, done, out, log, spec, progress), n_skip
+
+
+def _resume_line(spec: CampaignSpec, plan: list[dict], done: set) -> str:
+    """``RESUME 14 of 26 steps done; A0: 4 of 6 pressure levels (s01 after level 3, s02 after level 1)``.
+
+    A chain is done up to its first unfinished pressure level; the counts come from the records.
+    """
+    chains: dict[tuple[str, int], list[dict]] = {}
+    for t in plan:
+        if t["kind"] in _STATE_KINDS:
+            chains.setdefault((t["series"], t["sample"]), []).append(t)
+    parts = []
+    for s in spec.series:
+        per_sample, n_done, n_all = [], 0, 0
+        for k in range(1, spec.samples + 1):
+            prep, *levels = chains[(s, k)]
+            last = None if prep["id"] not in done else 0
+            for t in levels:
+                if last is None or t["id"] not in done:
+                    break
+                last = t["level"]
+            n_done += sum(t["id"] in done for t in levels)
+            n_all += len(levels)
+            where = "from the start" if last is None else f"after level {last}" if last else "after the preparation"
+            per_sample.append(f"s{k:02d} {where}")
+        parts.append(f"{s}: {n_done} of {n_all} pressure levels ({', '.join(per_sample)})")
+    return f"RESUME {len(done)} of {len(plan)} steps done; " + "; ".join(parts)
 
 
 def _drive(ex, plan: list[dict], done: set, out: Path, log: _Log, spec: CampaignSpec, progress: bool) -> dict:

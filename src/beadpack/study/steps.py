@@ -1,27 +1,40 @@
-"""TODO docstring (campaign)."""
+"""One step of a campaign, as a worker runs it: the preparation, a pressure level or a measurement.
+
+:func:`_run_step` is the entry point the executors submit (a plain function of a JSON-able task
+dict and the output folder, so it pickles to a process pool or a Dask worker).  It does the
+step's work (:func:`_execute_step`) and checkpoints it atomically: for the preparation and the
+pressure steps the state first (``states/…/LNN.h5``), then the record (``steps/…/LNN_kind.json``),
+which marks the step done.  The spec's keys reach the functions as keyword arguments exactly
+(:func:`beadpack.study.spec.protocol_kwargs`, :func:`beadpack.study.spec.moduli_kwargs`): nothing
+is filtered here, a key that cannot be applied was refused when the spec was read.
+
+Each step runs numba on one thread (the pool already gives every core a worker).  A failed
+measurement (a :class:`~beadpack.core.errors.BeadpackError` of the moduli or the triaxial test)
+is recorded as data, with its error, and the chain goes on; any other failure fails the step.
+"""
 
 from __future__ import annotations
 
 import datetime as _dt
 import hashlib
-import inspect
 import os
 import time
 import warnings
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from beadpack.core.errors import BeadpackError
-from beadpack.experiments.triaxial_output import write_outputs
-from beadpack.study.spec import _FALLBACK, _STATE_KINDS, CampaignError, _protocol_function, _resolve, _triaxial_function
+from beadpack.study.spec import (
+    _STATE_KINDS,
+    COMPRESS_TO,
+    DEFAULT_PREPARE,
+    CampaignError,
+    moduli_kwargs,
+    protocol_kwargs,
+    resolve_function,
+)
 
 _CODE: str | None = None
-
-
-# ---------------------------------------------------------------------------
-# one step (runs in a worker)
-# ---------------------------------------------------------------------------
 
 
 def _limit_threads() -> int | None:
@@ -41,18 +54,6 @@ def _limit_threads() -> int | None:
         return None
 
 
-def _worker_init() -> None:
-    _limit_threads()
-
-
-def _call_with_supported(fn: Callable, *args, **kw):
-    """Call ``fn`` with the keyword arguments it accepts (the lead's protocols may take fewer)."""
-    params = inspect.signature(fn).parameters
-    if not any(p.kind is p.VAR_KEYWORD for p in params.values()):
-        kw = {k: v for k, v in kw.items() if k in params}
-    return fn(*args, **kw)
-
-
 def _report_dict(rep: Any) -> dict | None:
     if rep is None:
         return None
@@ -62,57 +63,32 @@ def _report_dict(rep: Any) -> dict | None:
 
 
 def _prepare(task: dict):
-    """Preparation: ``protocols.prepare(series, n, pressure, seed=...)`` or the fallback recipes."""
-    from beadpack.engine.contact_law import ContactLaw
-    from beadpack.protocols.gas import compress_gas
-    from beadpack.protocols.stages import GAS_INERTIA
+    """Preparation: ``prepare(series, n, pressure, seed=..., **protocol keys)``, the built-in
+    :func:`beadpack.protocols.series.prepare` or the spec's ``protocol.prepare``."""
+    from beadpack.engine.state import Packing
 
     spec, po = task["spec"], task["spec"]["protocol"]
-    series, P = task["series"], task["P_target"]
-    prepare = _resolve(po["prepare"]) if po.get("prepare") else _protocol_function("prepare")
-    if prepare is not None:
-        out = _call_with_supported(
-            prepare, series, spec["n"], P, seed=task["seed"], inertia=po["inertia"], gas_inertia=po["gas_inertia"],
-            cundall=po["cundall"], max_steps=po["max_steps"], phi0=po["phi0"],
-        )  # fmt: skip
-        p, rep = out if isinstance(out, tuple) else (out, None)
-        if rep is None and p.meta.get("stages"):
-            rep = p.meta["stages"][-1]  # the last stage's report (StageReport.to_dict) as logged by protocols
-        how = po.get("prepare") or "protocols.prepare"
-    else:
-        mu0, mu1 = _FALLBACK[series]
-        p, rep = compress_gas(
-            spec["n"], P, seed=task["seed"], mu=mu0, phi0=po["phi0"], inertia=po["gas_inertia"] or GAS_INERTIA,
-            cundall=po["cundall"], max_steps=po["max_steps"],
-        )  # fmt: skip
-        if mu1 != mu0:
-            p.law = ContactLaw(mu=mu1, zeta=p.law.zeta)
-        how = f"fallback compress_gas(mu={mu0}) then mu={mu1}"
-    p.meta["series"] = series
-    return p, {"method": how, "report": _report_dict(rep)}
+    ref = po.get("prepare") or DEFAULT_PREPARE
+    prepare = resolve_function(ref)
+    kwargs = protocol_kwargs(po, "prepare")
+    p = prepare(task["series"], spec["n"], task["P_target"], seed=task["seed"], **kwargs)
+    if not isinstance(p, Packing):
+        raise CampaignError(f"protocol.prepare = {ref!r} returned a {type(p).__name__}, not a Packing")
+    stages = p.meta.get("stages") or []
+    p.meta["series"] = task["series"]
+    return p, {
+        "method": ref, "options": kwargs, "parameters": p.meta.get("prepare"),
+        # the last stage's report (StageReport.to_dict, as the protocols log it) and the cost of all stages
+        "report": stages[-1] if stages else None, "steps_total": sum(int(s.get("steps", 0)) for s in stages),
+    }  # fmt: skip
 
 
 def _compress(p, task: dict) -> dict:
-    """Pressure level: ``protocols.compress_to(p, P)`` or the fallback isotropic equilibration."""
-    from beadpack.engine.cell import CellControl
-    from beadpack.protocols.stages import equilibrate
-
-    po, P = task["spec"]["protocol"], task["P_target"]
-    compress_to = _protocol_function("compress_to")
-    if compress_to is not None:
-        rep = _call_with_supported(
-            compress_to, p, P, inertia=po["inertia"], cundall=po["cundall"], max_steps=po["max_steps"]
-        )
-        if isinstance(rep, tuple):
-            rep = rep[-1]
-        how = "protocols.compress_to"
-    else:
-        rep = equilibrate(
-            p, CellControl.isotropic(P, inertia=po["inertia"]), name=f"level P={P:g}", cundall=po["cundall"],
-            max_steps=po["max_steps"],
-        )  # fmt: skip
-        how = "fallback equilibrate(isotropic)"
-    return {"method": how, "report": _report_dict(rep)}
+    """Pressure level: ``compress_to(p, P, **protocol keys)`` (quasistatic change, then equilibrium)."""
+    po = task["spec"]["protocol"]
+    kwargs = protocol_kwargs(po, "compress_to")
+    rep = resolve_function(COMPRESS_TO)(p, task["P_target"], **kwargs)
+    return {"method": COMPRESS_TO, "options": kwargs, "report": _report_dict(rep)}
 
 
 def _measure(p, task: dict, out_dir: Path) -> dict:
@@ -124,20 +100,17 @@ def _measure(p, task: dict, out_dir: Path) -> dict:
     if kind in ("moduli", "moduli_frictionless"):
         from beadpack.elastic.moduli import moduli
 
-        opts = dict(spec["measure"]["moduli"]["options"])
-        return moduli(p, frictionless=(kind == "moduli_frictionless"), **opts).to_dict()
+        kw = moduli_kwargs(spec["measure"]["moduli"]["options"], frictionless=(kind == "moduli_frictionless"))
+        return moduli(p, **kw).to_dict()
     if kind == "triaxial":
-        fn = _triaxial_function()
-        if fn is None:
-            raise CampaignError("beadpack.triaxial is not importable in this worker")
+        from beadpack.experiments.triaxial import triaxial_test
+        from beadpack.experiments.triaxial_output import write_outputs
+
         opts = dict(spec["measure"]["triaxial"]["options"])
         tdir = out_dir / "triaxial" / f"{task['series']}_s{task['sample']:02d}_L{task['level']:02d}"
-        tdir.mkdir(parents=True, exist_ok=True)
-        res = _call_with_supported(fn, p.copy(), out_dir=tdir, **opts)
-
-        if not isinstance(res, dict):
-            write_outputs(res, tdir)  # the triaxial module's own table, record and figure
-        return _report_dict(res) or {}
+        res = triaxial_test(p, **opts)
+        write_outputs(res, tdir)  # the triaxial module's own table, record and figure
+        return res.to_dict()
     raise CampaignError(f"unknown step kind {kind!r}")  # pragma: no cover
 
 
@@ -179,7 +152,7 @@ def code_fingerprint() -> str:
     global _CODE
     if _CODE is None:
         h = hashlib.sha256()
-        root = Path(__file__).resolve().parent
+        root = Path(__file__).resolve().parents[1]
         for f in sorted(root.rglob("*.py")):
             h.update(str(f.relative_to(root)).encode() + b"\0" + f.read_bytes())
         _CODE = h.hexdigest()

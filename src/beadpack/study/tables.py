@@ -1,4 +1,12 @@
-"""TODO docstring (campaign)."""
+"""The results of a campaign: the tidy table, its summary over samples, and a Markdown report.
+
+:func:`write_tables` reads the step records of an output folder and writes ``results.{parquet,csv}``
+(one row per sample, level and moduli variant: the pressure step's ``eq_*`` columns, the analysis,
+the moduli, the triaxial test with the prefix ``triax_``) and ``summary.{parquet,csv}`` (mean and
+s.d. over samples).  Nested values are flattened by :func:`flatten`; wall-clock times are left out,
+so identical runs give identical tables.  Lists too long to expand are stored as JSON text written
+by :func:`beadpack.core.records.to_json`, the one JSON coercion of beadpack.
+"""
 
 from __future__ import annotations
 
@@ -11,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from beadpack.core.errors import ParameterError
+from beadpack.core.records import to_json
 from beadpack.study.plan import build_plan
 from beadpack.study.spec import KEY_COLUMNS, CampaignSpec
 
@@ -51,12 +60,12 @@ def flatten(d: dict, prefix: str = "") -> dict:
                         for b, x in enumerate(row):
                             out[f"{key}_{a + 1}{b + 1}"] = _scalar(x)
                 else:
-                    out[key] = json.dumps(v)
+                    out[key] = to_json(v, name=key)
             elif len(v) <= _MAX_EXPAND and all(not isinstance(x, list | tuple | dict) for x in v):
                 for a, x in enumerate(v):
                     out[f"{key}_{a}"] = _scalar(x)
             else:
-                out[key] = json.dumps(v)
+                out[key] = to_json(v, name=key)
         else:
             out[key] = _scalar(v)
     return out

@@ -1,0 +1,117 @@
+"""Time ``moduli()`` (CHOLMOD, one thread) on the tree before the redesign and on this one, alternating.
+
+    python benchmarks/time_moduli_layout.py [--state /work/scratch/A4000.h5] [--before /tmp/before/src]
+                                            [--repeat 3]
+
+Each repetition starts one fresh subprocess per tree, old first then new, with
+``OMP_NUM_THREADS=1`` and ``NUMBA_NUM_THREADS=1`` and ``PYTHONPATH`` set to that tree's ``src``.
+A subprocess loads the state, makes one untimed warm-up call (lazy imports, first-touch
+allocations), then times one call: wall time and CPU time of the process.  Prints both medians
+per tree and the ratios new/old.  Run it on a quiet machine; CPU time is the steadier figure
+when other jobs share the cores.  Without ``--state`` (or if the file is missing) it times a
+diluted FCC stand-in of n = 4000 (``bench_moduli.diluted_fcc``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+NEW_SRC = HERE.parent / "src"
+DEFAULT_STATE = Path("/work/scratch/A4000.h5")
+DEFAULT_BEFORE = Path("/tmp/before/src")
+
+
+def _packing(state: str | None):
+    if state:
+        try:
+            from beadpack.io.hdf5 import load_packing
+        except ImportError:  # the tree before the redesign
+            from beadpack.io import load_packing
+        return load_packing(state)
+    sys.path.insert(0, str(HERE))
+    from bench_moduli import diluted_fcc
+
+    return diluted_fcc(4000)
+
+
+def _call():
+    """One moduli call with CHOLMOD, in whichever layout is importable."""
+    try:
+        from beadpack.elastic.moduli import moduli
+        from beadpack.elastic.options import SolverOptions
+
+        return lambda p: moduli(p, solver=SolverOptions(method="cholmod"))
+    except ImportError:  # the tree before the redesign
+        from beadpack.elasticity import moduli
+
+        return lambda p: moduli(p, solver="cholmod")
+
+
+def worker(state: str | None) -> dict:
+    import time
+
+    import beadpack
+
+    p = _packing(state)
+    run = _call()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        run(p)  # warm-up
+        w0, c0 = time.perf_counter(), time.process_time()
+        res = run(p)
+        wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+    return {"wall": wall, "cpu": cpu, "solver": res.solver, "B": float(res.B), "n": p.n,
+            "beadpack": str(Path(beadpack.__file__).resolve())}  # fmt: skip
+
+
+def _spawn(src: Path, state: str | None) -> dict:
+    env = dict(os.environ, PYTHONPATH=str(src), OMP_NUM_THREADS="1", NUMBA_NUM_THREADS="1",
+               OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")  # fmt: skip
+    env.setdefault("NUMBA_CACHE_DIR", str(Path("/tmp") / ("numba_cache_" + str(src).strip("/").replace("/", "_"))))
+    cmd = [sys.executable, __file__, "--worker"] + (["--state", state] if state else [])
+    out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
+    if out.returncode != 0:
+        raise RuntimeError(f"worker with PYTHONPATH={src} failed:\n{out.stderr[-3000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--state", default=str(DEFAULT_STATE))
+    ap.add_argument("--before", type=Path, default=DEFAULT_BEFORE)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    state = args.state if args.state and Path(args.state).exists() else None
+    if args.worker:
+        print(json.dumps(worker(state)))
+        return 0
+    what = state or "diluted FCC stand-in, n = 4000"
+    print(f"state: {what}; solver cholmod, one thread; {args.repeat} alternating runs")
+    runs: dict[str, list[dict]] = {"old": [], "new": []}
+    for k in range(args.repeat):
+        for tag, src in (("old", args.before), ("new", NEW_SRC)):
+            r = _spawn(src, state)
+            runs[tag].append(r)
+            print(f"  run {k + 1} {tag}: wall {r['wall']:.3f} s, cpu {r['cpu']:.3f} s ({r['solver']}, n = {r['n']}, "
+                  f"B = {r['B']:.6e} Pa, {r['beadpack']})")  # fmt: skip
+    med = {tag: {m: statistics.median(r[m] for r in rs) for m in ("wall", "cpu")} for tag, rs in runs.items()}
+    for tag in ("old", "new"):
+        print(f"median {tag}: wall {med[tag]['wall']:.3f} s, cpu {med[tag]['cpu']:.3f} s")
+    print(f"ratio new/old: wall {med['new']['wall'] / med['old']['wall']:.3f}, "
+          f"cpu {med['new']['cpu'] / med['old']['cpu']:.3f}")  # fmt: skip
+    if runs["old"][0]["B"] != runs["new"][0]["B"]:
+        print(f"note: B differs: old {runs['old'][0]['B']!r}, new {runs['new'][0]['B']!r}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

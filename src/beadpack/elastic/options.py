@@ -1,0 +1,91 @@
+"""The options objects of the moduli: the physics (:class:`StiffnessModel`) and the numerics (:class:`SolverOptions`).
+
+``moduli(packing, StiffnessModel(...), SolverOptions(...))``.  The model chooses the stiffness
+matrix that is solved (eq. 6 and the variants of App. A–B); the solver options change how it is
+solved, never the answer beyond the solver's accuracy.  Both validate every field when built
+(:class:`~beadpack.core.errors.ParameterError`, one line) and serialise from their fields
+(:meth:`to_dict`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+from beadpack.core.errors import ParameterError
+from beadpack.core.validate import check_seed, show
+
+#: linear solvers of the grain block (docs/model.md, "Linear solvers"; :func:`beadpack.elastic.solvers.choose_method`)
+SOLVER_METHODS = ("auto", "cholmod", "cg", "amg")
+#: treatments of the null space of the grain block (App. B; :mod:`beadpack.elastic.nullspace`)
+NULL_SPACE_METHODS = ("eliminate", "penalty")
+#: forms of the slip-reduced K_T of eq. (A3) (:func:`~beadpack.elastic.stiffness.contact_stiffness_blocks`)
+SLIP_FORMS = ("mu", "printed")
+
+
+def _check_flag(name: str, value) -> bool:
+    """``value`` if it is a bool (no 0/1, no strings); else a one-line ParameterError."""
+    if not isinstance(value, bool):
+        raise ParameterError(f"{name} = {show(value)} must be true or false")
+    return value
+
+
+def _check_choice(name: str, value, choices: tuple[str, ...]) -> str:
+    """``value`` if it is one of ``choices``; else a one-line ParameterError listing them."""
+    if not isinstance(value, str) or value not in choices:
+        raise ParameterError(f"{name} = {show(value)} is not one of {', '.join(choices)}")
+    return value
+
+
+@dataclass(frozen=True)
+class StiffnessModel:
+    """Which contact stiffness matrix is solved (the physics of the moduli).
+
+    ``frictionless``: A00 (§V A): K_T = 0, rotations dropped, rattlers are grains with fewer than 4
+    contacts; ``receding``: the first-order directional corrections of App. A (eqs. A1–A2),
+    reported as relative changes of the compliance; ``slip``: the slip-reduced K_T of eq. (A3),
+    ``slip_form`` ``"mu"`` (|T|/(μN), default) or ``"printed"`` (|T|/N); ``sliding``: the loading
+    block K^L of eq. (A4) on contacts with |T| ≥ μN(1 − 10⁻⁶), per-load-case active set (direction
+    dependent); ``geometric``: add the geometric stiffness K⁽²⁾ of App. B.
+    """
+
+    frictionless: bool = False
+    receding: bool = False
+    slip: bool = False
+    slip_form: str = "mu"
+    sliding: bool = False
+    geometric: bool = False
+
+    def __post_init__(self) -> None:
+        for k in ("frictionless", "receding", "slip", "sliding", "geometric"):
+            _check_flag(f"StiffnessModel.{k}", getattr(self, k))
+        _check_choice("StiffnessModel.slip_form", self.slip_form, SLIP_FORMS)
+
+    @property
+    def frictional(self) -> bool:
+        """The rattler rule this model needs (:class:`~beadpack.engine.network.ContactNetwork`)."""
+        return not self.frictionless
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """How the grain block is solved (the numerics of the moduli).
+
+    ``method``: ``"auto"``, ``"cholmod"``, ``"cg"`` or ``"amg"`` (the choice ``"auto"`` makes is
+    :func:`beadpack.elastic.solvers.choose_method`); ``null_space``: ``"eliminate"`` or
+    ``"penalty"`` (same moduli to round-off); ``seed``: of the randomised mechanism check.
+    """
+
+    method: str = "auto"
+    null_space: str = "eliminate"
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        _check_choice("SolverOptions.method", self.method, SOLVER_METHODS)
+        _check_choice("SolverOptions.null_space", self.null_space, NULL_SPACE_METHODS)
+        object.__setattr__(self, "seed", check_seed("SolverOptions.seed", self.seed))
+
+    def to_dict(self) -> dict:
+        return asdict(self)
