@@ -560,9 +560,10 @@ def triaxial_cmd(
     ua = _number_list(unload_at, "unload_at", 0.0, max_strain) if unload_at else []
     if output is not None:
         check_output_path(output, kind="dir", resume=True)
-        stem = Path(state).stem + "_triaxial"
-        for ext in (".csv", ".json", ".png"):
-            check_output_path(output / f"{stem}{ext}", force=force)
+        if output.is_dir():  # a folder that does not exist yet is made by the command (its parent was checked)
+            stem = Path(state).stem + "_triaxial"
+            for ext in (".csv", ".json", ".png"):
+                check_output_path(output / f"{stem}{ext}", force=force)
     rec = triaxial_command(
         state, max_strain=max_strain, inertia=inertia, unload_at=ua,
         initial_contacts_only=initial_contacts_only, isotropic=isotropic, output=output,

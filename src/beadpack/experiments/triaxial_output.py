@@ -12,6 +12,7 @@ import pandas as pd
 
 from beadpack.experiments.triaxial import TriaxialResult, triaxial_test
 from beadpack.experiments.triaxial_curves import _smooth, fit_power_law
+from beadpack.io.hdf5 import load_packing
 
 
 def results_table(result: TriaxialResult) -> pd.DataFrame:
@@ -177,8 +178,6 @@ def triaxial_command(
     With ``output`` the table, record and plot are written there (named after
     the state) and their paths added under ``"files"``.
     """
-    from beadpack.io.hdf5 import load_packing
-
     p = load_packing(state_path)
     res = triaxial_test(
         p, max_strain=max_strain, inertia=inertia, unload_at=tuple(unload_at),
