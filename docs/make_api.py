@@ -26,12 +26,8 @@ STAGES = {
 
 
 def _defining_module(name: str) -> str:
-    """The stage module a constant of the facade comes from (its import line in beadpack/__init__.py)."""
-    src = Path(bp.__file__).read_text()
-    for line in src.splitlines():
-        if line.startswith("from beadpack.") and f" {name}" in line.replace(",", " "):
-            return line.split()[1]
-    return "beadpack"
+    """The stage module a name of the facade comes from."""
+    return bp._API[name][0] if name in bp._API else "beadpack"
 
 
 def _summary(obj) -> str:

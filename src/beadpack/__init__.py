@@ -18,30 +18,91 @@ and return a report. Nothing else of the package is needed for ordinary use; the
 and ``study``.
 """
 
-from beadpack.core.errors import BeadpackError, NotEquilibrated, ParameterError, StateFileError
-from beadpack.core.material import DEFAULT_DIAMETER, GLASS, Material
-from beadpack.core.units import parse_pressure
+import typing
+
 from beadpack.core.version import __version__
-from beadpack.elastic.estimates import estimates
-from beadpack.elastic.moduli import ModuliResult, moduli
-from beadpack.elastic.options import SolverOptions, StiffnessModel
-from beadpack.engine.cell import CellControl
-from beadpack.engine.contact_law import ContactLaw
-from beadpack.engine.dynamics import Simulation
-from beadpack.engine.equilibrium import EquilibriumCriteria, equilibrium_report
-from beadpack.engine.network import ContactNetwork
-from beadpack.engine.state import Contacts, Packing
-from beadpack.experiments.triaxial import triaxial_test as triaxial
-from beadpack.io.convert import export_packing as export
-from beadpack.io.hdf5 import load_packing as load
-from beadpack.io.hdf5 import save_packing as save
-from beadpack.io.lammps import import_lammps_data as import_lammps
-from beadpack.protocols.compression import compress_to as compress
-from beadpack.protocols.cycle import run_cycle as cycle
-from beadpack.protocols.series import SERIES, PrepareOptions, prepare
-from beadpack.structure.microstructure import analyse
-from beadpack.study.runner import run_campaign
-from beadpack.study.spec import load_spec
+
+if typing.TYPE_CHECKING:  # the names, for type checkers and editors
+    from beadpack.core.errors import BeadpackError, NotEquilibrated, ParameterError, StateFileError
+    from beadpack.core.material import DEFAULT_DIAMETER, GLASS, Material
+    from beadpack.core.units import parse_pressure
+    from beadpack.elastic.estimates import estimates
+    from beadpack.elastic.moduli import ModuliResult, moduli
+    from beadpack.elastic.options import SolverOptions, StiffnessModel
+    from beadpack.engine.cell import CellControl
+    from beadpack.engine.contact_law import ContactLaw
+    from beadpack.engine.dynamics import Simulation
+    from beadpack.engine.equilibrium import EquilibriumCriteria, equilibrium_report
+    from beadpack.engine.network import ContactNetwork
+    from beadpack.engine.state import Contacts, Packing
+    from beadpack.experiments.triaxial import triaxial_test as triaxial
+    from beadpack.io.convert import export_packing as export
+    from beadpack.io.hdf5 import load_packing as load
+    from beadpack.io.hdf5 import save_packing as save
+    from beadpack.io.lammps import import_lammps_data as import_lammps
+    from beadpack.protocols.compression import compress_to as compress
+    from beadpack.protocols.cycle import run_cycle as cycle
+    from beadpack.protocols.series import SERIES, PrepareOptions, prepare
+    from beadpack.structure.microstructure import analyse
+    from beadpack.study.runner import run_campaign
+    from beadpack.study.spec import load_spec
+
+#: public name -> (stage module, attribute); loaded on first use (PEP 562), so that `import beadpack`
+#: and the CLI start fast and a command loads only the stages it needs
+_API = {
+    "BeadpackError": ("beadpack.core.errors", "BeadpackError"),
+    "NotEquilibrated": ("beadpack.core.errors", "NotEquilibrated"),
+    "ParameterError": ("beadpack.core.errors", "ParameterError"),
+    "StateFileError": ("beadpack.core.errors", "StateFileError"),
+    "DEFAULT_DIAMETER": ("beadpack.core.material", "DEFAULT_DIAMETER"),
+    "GLASS": ("beadpack.core.material", "GLASS"),
+    "Material": ("beadpack.core.material", "Material"),
+    "parse_pressure": ("beadpack.core.units", "parse_pressure"),
+    "__version__": ("beadpack.core.version", "__version__"),
+    "estimates": ("beadpack.elastic.estimates", "estimates"),
+    "ModuliResult": ("beadpack.elastic.moduli", "ModuliResult"),
+    "moduli": ("beadpack.elastic.moduli", "moduli"),
+    "SolverOptions": ("beadpack.elastic.options", "SolverOptions"),
+    "StiffnessModel": ("beadpack.elastic.options", "StiffnessModel"),
+    "CellControl": ("beadpack.engine.cell", "CellControl"),
+    "ContactLaw": ("beadpack.engine.contact_law", "ContactLaw"),
+    "Simulation": ("beadpack.engine.dynamics", "Simulation"),
+    "EquilibriumCriteria": ("beadpack.engine.equilibrium", "EquilibriumCriteria"),
+    "equilibrium_report": ("beadpack.engine.equilibrium", "equilibrium_report"),
+    "ContactNetwork": ("beadpack.engine.network", "ContactNetwork"),
+    "Contacts": ("beadpack.engine.state", "Contacts"),
+    "Packing": ("beadpack.engine.state", "Packing"),
+    "triaxial": ("beadpack.experiments.triaxial", "triaxial_test"),
+    "export": ("beadpack.io.convert", "export_packing"),
+    "load": ("beadpack.io.hdf5", "load_packing"),
+    "save": ("beadpack.io.hdf5", "save_packing"),
+    "import_lammps": ("beadpack.io.lammps", "import_lammps_data"),
+    "compress": ("beadpack.protocols.compression", "compress_to"),
+    "cycle": ("beadpack.protocols.cycle", "run_cycle"),
+    "SERIES": ("beadpack.protocols.series", "SERIES"),
+    "PrepareOptions": ("beadpack.protocols.series", "PrepareOptions"),
+    "prepare": ("beadpack.protocols.series", "prepare"),
+    "analyse": ("beadpack.structure.microstructure", "analyse"),
+    "run_campaign": ("beadpack.study.runner", "run_campaign"),
+    "load_spec": ("beadpack.study.spec", "load_spec"),
+}
+
+
+def __getattr__(name: str):
+    try:
+        module, attr = _API[name]
+    except KeyError:
+        raise AttributeError(f"module 'beadpack' has no attribute {name!r}") from None
+    import importlib
+
+    value = getattr(importlib.import_module(module), attr)
+    globals()[name] = value  # later lookups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_API))
+
 
 __all__ = [
     "DEFAULT_DIAMETER",
