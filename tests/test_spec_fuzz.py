@@ -8,6 +8,7 @@ written from such dicts or mutated, and arbitrary text and bytes in a spec file.
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import shutil
@@ -133,7 +134,8 @@ def spec_dicts(draw):
         if path == ("protocol", "prepare"):
             value = draw(st.sampled_from(PREPARE_REFS))
         else:
-            value = draw(garbage | PLAUSIBLE)
+            # a copy: the sampled values are shared objects, and a spec must not contain itself
+            value = copy.deepcopy(draw(garbage | PLAUSIBLE))
             if path == ("protocol",) and isinstance(value, dict):
                 value.pop("prepare", None)
         if draw(st.booleans()) and len(path) > 1 and draw(st.booleans()):
