@@ -666,11 +666,12 @@ def campaign_cmd(
 
     The summary is printed as JSON on stdout.  The output folder resumes: it is never overwritten
     (a folder that holds another spec is refused, or see --new-output)."""
+    from beadpack.study.executors import MAX_WORKERS
     from beadpack.study.runner import run_campaign
     from beadpack.study.spec import load_spec
 
     if workers is not None:
-        check_int("workers", workers, 0, 4096)
+        check_int("workers", workers, 0, MAX_WORKERS)
     loaded = load_spec(spec)
     # (a spec names its output folder, e.g. results/quick: the missing folders are made)
     check_output_path(output if output is not None else loaded.output_path, kind="dir", resume=True, parents=True)

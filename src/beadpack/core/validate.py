@@ -113,6 +113,20 @@ def _to_int(value) -> int | None:
     return int(f)
 
 
+def check_bool(name: str, value) -> bool:
+    """``value`` if it is a bool (no 0/1, no strings); else a one-line ParameterError."""
+    if not isinstance(value, bool):
+        raise ParameterError(f"{name} = {show(value)} must be true or false")
+    return value
+
+
+def check_choice(name: str, value, choices: tuple[str, ...]) -> str:
+    """``value`` if it is one of ``choices``; else a one-line ParameterError listing them."""
+    if not isinstance(value, str) or value not in choices:
+        raise ParameterError(f"{name} = {show(value)} is not one of {', '.join(choices)}")
+    return value
+
+
 def check_int(name: str, value, low: int | None = None, high: int | None = None) -> int:
     """``value`` as an int, if it is an integer in [low, high].
 

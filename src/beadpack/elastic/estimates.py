@@ -51,7 +51,7 @@ from beadpack.elastic.options import StiffnessModel
 from beadpack.elastic.reuss import reuss_bulk
 from beadpack.elastic.stiffness import contact_stiffness_blocks
 from beadpack.elastic.voigt import affine_stiffness, spin_voigt_stiffness, voigt_average
-from beadpack.engine.network import ContactNetwork, contact_stress, network_of
+from beadpack.engine.network import ContactNetwork, network_of
 from beadpack.engine.state import Packing
 from beadpack.structure.forces import reduced_moment, reduced_moment_tilde
 
@@ -153,7 +153,7 @@ def state_statistics(packing: Packing, *, network: ContactNetwork | None = None)
         Zt = reduced_moment_tilde(c.N, tn, aT, form="exact")
         Ztp = reduced_moment_tilde(c.N, tn, aT, form="printed")
         mob = float(np.mean(np.sqrt(r2) / mu)) if (mu > 0 and not math.isinf(mu)) else 0.0
-        P = float(np.trace(contact_stress(c, packing.volume)) / 3.0)
+        P = float(np.trace(packing.stress(kinetic=False, contacts=c)) / 3.0)
     else:
         Nm = Z13 = Z53 = Zt = Ztp = mob = P = math.nan
     return StateStatistics(

@@ -75,6 +75,7 @@ import numpy as np
 
 from beadpack.core.errors import NotEquilibrated, ParameterError, SingularBackbone
 from beadpack.core.records import to_json
+from beadpack.core.validate import check_bool
 from beadpack.elastic.assembly import StiffnessSystem, assemble
 from beadpack.elastic.corrections import _receding_corrections, _sliding_moduli
 from beadpack.elastic.estimates import Estimates, estimates, g_a, reduced_moduli, state_statistics, wave_speeds
@@ -86,7 +87,7 @@ from beadpack.elastic.nullspace import (
     _reduce,
     _remove_null,
 )
-from beadpack.elastic.options import SolverOptions, StiffnessModel, _check_flag
+from beadpack.elastic.options import SolverOptions, StiffnessModel
 from beadpack.elastic.reuss import reuss_average
 from beadpack.elastic.solvers import _GMRESSolver, _make_solver, _Refined
 from beadpack.elastic.stiffness import VOIGT_LABELS
@@ -94,7 +95,7 @@ from beadpack.elastic.tensors import _paper_style, _per_direction
 from beadpack.elastic.voigt import voigt_average
 from beadpack.engine.equilibrium import EquilibriumCriteria
 from beadpack.engine.geometry import net_force_torque
-from beadpack.engine.network import ContactNetwork, contact_stress, network_of
+from beadpack.engine.network import ContactNetwork, network_of
 from beadpack.engine.state import Packing
 
 #: the equilibrium criteria the moduli apply by default: criteria 1–2 of EquilibriumCriteria, tolerances
@@ -128,7 +129,7 @@ def equilibrium_imbalance(packing: Packing, *, network: ContactNetwork | None = 
     if fmean > 0 and live.any():
         out["force"] = float(np.linalg.norm(F[live], axis=1).max() / fmean)
         out["torque"] = float(np.linalg.norm(Tq[live], axis=1).max() / (packing.radius.mean() * fmean))
-    s = contact_stress(c, packing.volume)
+    s = packing.stress(kinetic=False, contacts=c)
     P = float(np.trace(s) / 3.0)
     if P > 0:
         out["stress_anisotropy"] = float(np.abs(s - P * np.eye(3)).max() / P)
@@ -328,8 +329,8 @@ def moduli(
         raise ParameterError(f"solver = {solver!r} is not a SolverOptions")
     if not isinstance(criteria, EquilibriumCriteria):
         raise ParameterError(f"criteria = {criteria!r} is not an EquilibriumCriteria")
-    _check_flag("strict", strict)
-    _check_flag("keep_fields", keep_fields)
+    check_bool("strict", strict)
+    check_bool("keep_fields", keep_fields)
     if packing.n < 2:
         raise ParameterError(f"packing has {packing.n} grains; at least 2 are needed")
     net = network_of(packing, network, frictional=model.frictional)

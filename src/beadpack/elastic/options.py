@@ -11,8 +11,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-from beadpack.core.errors import ParameterError
-from beadpack.core.validate import check_seed, show
+from beadpack.core.validate import check_bool, check_choice, check_seed
 
 #: linear solvers of the grain block (docs/model.md, "Linear solvers"; :func:`beadpack.elastic.solvers.choose_method`)
 SOLVER_METHODS = ("auto", "cholmod", "cg", "amg")
@@ -20,20 +19,6 @@ SOLVER_METHODS = ("auto", "cholmod", "cg", "amg")
 NULL_SPACE_METHODS = ("eliminate", "penalty")
 #: forms of the slip-reduced K_T of eq. (A3) (:func:`~beadpack.elastic.stiffness.contact_stiffness_blocks`)
 SLIP_FORMS = ("mu", "printed")
-
-
-def _check_flag(name: str, value) -> bool:
-    """``value`` if it is a bool (no 0/1, no strings); else a one-line ParameterError."""
-    if not isinstance(value, bool):
-        raise ParameterError(f"{name} = {show(value)} must be true or false")
-    return value
-
-
-def _check_choice(name: str, value, choices: tuple[str, ...]) -> str:
-    """``value`` if it is one of ``choices``; else a one-line ParameterError listing them."""
-    if not isinstance(value, str) or value not in choices:
-        raise ParameterError(f"{name} = {show(value)} is not one of {', '.join(choices)}")
-    return value
 
 
 @dataclass(frozen=True)
@@ -57,8 +42,8 @@ class StiffnessModel:
 
     def __post_init__(self) -> None:
         for k in ("frictionless", "receding", "slip", "sliding", "geometric"):
-            _check_flag(f"StiffnessModel.{k}", getattr(self, k))
-        _check_choice("StiffnessModel.slip_form", self.slip_form, SLIP_FORMS)
+            check_bool(f"StiffnessModel.{k}", getattr(self, k))
+        check_choice("StiffnessModel.slip_form", self.slip_form, SLIP_FORMS)
 
     @property
     def frictional(self) -> bool:
@@ -83,8 +68,8 @@ class SolverOptions:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        _check_choice("SolverOptions.method", self.method, SOLVER_METHODS)
-        _check_choice("SolverOptions.null_space", self.null_space, NULL_SPACE_METHODS)
+        check_choice("SolverOptions.method", self.method, SOLVER_METHODS)
+        check_choice("SolverOptions.null_space", self.null_space, NULL_SPACE_METHODS)
         object.__setattr__(self, "seed", check_seed("SolverOptions.seed", self.seed))
 
     def to_dict(self) -> dict:

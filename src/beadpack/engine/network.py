@@ -76,14 +76,6 @@ def contact_counts(contacts: Contacts, n: int) -> np.ndarray:
     return np.bincount(contacts.i, minlength=n) + np.bincount(contacts.j, minlength=n)
 
 
-def contact_stress(contacts: Contacts, volume: float) -> np.ndarray:
-    """Contact part of the stress, eq. (1): σ = (1/Ω) Σ_c f_c ⊗ r_c (3×3, Pa, compression positive).
-
-    ``Packing.stress()`` adds the kinetic term Σ m v⊗v/Ω; in an equilibrated state it is nil.
-    """
-    return np.einsum("ka,kb->ab", contacts.force, contacts.branch) / volume
-
-
 # ---------------------------------------------------------------------------
 # the network of one state
 # ---------------------------------------------------------------------------

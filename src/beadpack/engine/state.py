@@ -199,12 +199,14 @@ class Packing:
         return c
 
     # ----------------------------------------------------------------- stress
-    def stress(self, kinetic: bool = True) -> np.ndarray:
+    def stress(self, kinetic: bool = True, contacts: Contacts | None = None) -> np.ndarray:
         """Cauchy stress tensor (3×3, compression positive), eq. (1).
 
-        σ = (1/Ω) Σ_c F_c ⊗ r_c, plus the kinetic term (1/Ω) Σ_i m v_i ⊗ v_i.
+        σ = (1/Ω) Σ_c F_c ⊗ r_c, plus the kinetic term (1/Ω) Σ_i m v_i ⊗ v_i.  ``contacts``: the
+        contacts to sum over when the caller has them already (e.g. ``ContactNetwork.contacts``);
+        by default this state's force-carrying contacts.
         """
-        c = self.contacts()
+        c = self.contacts() if contacts is None else contacts
         s = np.einsum("ka,kb->ab", c.force, c.branch)
         if kinetic:
             s += np.einsum("i,ia,ib->ab", self.mass, self.vel, self.vel)

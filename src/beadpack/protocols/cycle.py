@@ -7,6 +7,7 @@ import math
 
 from beadpack.core.errors import ParameterError
 from beadpack.core.validate import check_output_path, check_range
+from beadpack.io.atomic import remove_stale_temporaries
 from beadpack.protocols.compression import compress_to
 from beadpack.protocols.stages import FAST_CUNDALL, QUASISTATIC_INERTIA
 
@@ -16,23 +17,6 @@ log = logging.getLogger(__name__)
 SPEC_NAME = "cycle.json"
 RESULTS_NAME = "results.csv"
 LEVEL_GLOB = "level_*Pa.h5"
-
-
-def _remove_stale_temporaries(folder) -> int:
-    """Remove the ``*.tmp-*`` files that writers killed mid-write left in ``folder``; their number."""
-    try:
-        from beadpack.io.atomic import remove_stale_temporaries
-    except ImportError:  # pragma: no cover - older io: the same glob here (every such file is stale)
-        remove_stale_temporaries = None
-    if remove_stale_temporaries is not None:
-        return remove_stale_temporaries(folder, recursive=False)
-    k = 0
-    for f in folder.glob("*.tmp-*"):
-        if f.is_file() and not f.is_symlink():
-            f.unlink(missing_ok=True)
-            log.info("removed the stale temporary file %s", f)
-            k += 1
-    return k
 
 
 def _read_spec(spec_file):
@@ -134,7 +118,7 @@ def run_cycle(
 
     # ---- writing starts here ----
     out.mkdir(parents=True, exist_ok=True)
-    _remove_stale_temporaries(out)
+    remove_stale_temporaries(out, recursive=False)
     if start_over:
         for f in (done_file, *out.glob(LEVEL_GLOB)):
             f.unlink(missing_ok=True)

@@ -160,7 +160,7 @@ def analyse(
     F = fabric_tensor(back)
     Q6, q6 = bond_order(packing, 6, q6_cutoff)
 
-    sigma = packing.stress()
+    sigma = packing.stress(contacts=net.contacts)
     P = float(np.trace(sigma) / 3.0)
     if series is None:
         series = packing.meta.get("series") if isinstance(packing.meta, dict) else None

@@ -38,6 +38,7 @@ from beadpack.core.errors import BeadpackError, ParameterError
 from beadpack.core.units import parse_pressure
 from beadpack.core.validate import (
     SEED_MAX,
+    check_bool,
     check_grain_count,
     check_input_file,
     check_int,
@@ -303,9 +304,7 @@ def _pressure(src: str, key: str, v: Any) -> float:
 
 
 def _bool(src: str, key: str, v: Any) -> bool:
-    if not isinstance(v, bool):
-        raise _err(src, f"{key} = {show(v)} must be true or false")
-    return v
+    return _check(src, check_bool, key, v)
 
 
 def _table(src: str, key: str, v: Any) -> dict:
