@@ -696,3 +696,73 @@ def test_paper_campaign_hash_is_stable():
     root = Path(__file__).resolve().parents[1]
     running = "ad73dfba16aae233cbb4889ce528a144cf5fcaa0c774a31d00032e0ea223b3e2"  # /work/campaign_results/paper
     assert spec_hash(load_spec(root / "examples" / "paper.toml")) == running
+
+
+def test_archive_keeps_only_needed_states_and_resumes(reference, tmp_path, monkeypatch):
+    """A campaign stopped mid-way, archived (records and tables, but only the states an unfinished step reads),
+    then resumed from the archive: nothing with a record reruns, and the table equals the uninterrupted run's."""
+    from beadpack.study.archive import archive_campaign, done_steps, needed_states
+    from beadpack.study.plan import build_plan
+
+    _, ref, ref_df = reference
+    out = tmp_path / "out"
+    spec = write_spec(tmp_path, out)
+    real = _execute_step
+    calls: list[str] = []
+    k = 9  # sample 1 through its level 2, part of the way
+
+    def dying(task, out_dir):
+        if len(calls) == k:
+            raise _Killed()
+        calls.append(task["id"])
+        return real(task, out_dir)
+
+    monkeypatch.setattr(steps_module, "_execute_step", dying)
+    with pytest.raises(_Killed):
+        run_campaign(spec, workers=0, progress=False)
+    plan = build_plan(load_spec(spec))
+    assert done_steps(out, plan) == set(calls)
+    keep = needed_states(out, plan)
+    # the states of the chain tips stay; an interior state every reader of which has run is dropped
+    states = {t["state_out"] for t in plan if t["state_out"] and t["id"] in calls}
+    assert keep and keep < states
+    dest = tmp_path / "archive"
+    res = archive_campaign(out, dest)
+    assert res["states_kept"] == len(keep) and res["states_dropped"] == len(states - keep)
+    held = {p.relative_to(dest).as_posix() for p in (dest / "states").rglob("*.h5")}
+    assert held == keep
+    assert not (dest / "campaign.lock").exists()
+    with pytest.raises(ParameterError, match="exists; use --force"):
+        archive_campaign(out, dest)
+    # resuming from the archive reruns nothing that has a record
+    assert done_steps(dest, plan) == set(calls)
+    ran: list[str] = []
+
+    def counting(task, out_dir):
+        ran.append(task["id"])
+        return real(task, out_dir)
+
+    monkeypatch.setattr(steps_module, "_execute_step", counting)
+    spec2 = write_spec(tmp_path, dest, name="spec2.toml")
+    res2 = run_campaign(spec2, workers=0, progress=False)
+    assert not set(ran) & set(calls) and len(ran) == ref["steps"] - k
+    pd.testing.assert_frame_equal(pd.read_parquet(res2["results"]), ref_df)
+
+
+def test_missing_needed_state_reruns_its_step(reference, tmp_path):
+    """A state that an unfinished step reads, lost: its step is not done, so the resume remakes it."""
+    from beadpack.study.archive import done_steps
+    from beadpack.study.plan import build_plan
+
+    spec, out = _copy_campaign(reference, tmp_path)
+    plan = build_plan(load_spec(spec))
+    assert done_steps(out, plan) == {t["id"] for t in plan}
+    (out / "steps" / "A0" / "s02" / "L03_moduli.json").unlink()
+    (out / "states" / "A0" / "s02" / "L03.h5").unlink()
+    done = done_steps(out, plan)
+    assert {t["id"] for t in plan} - done == {"A0/s02/L03_pressure", "A0/s02/L03_moduli"}
+    (out / "states" / "A0" / "s02" / "L01.h5").unlink()  # not read by any unfinished step
+    assert done_steps(out, plan) == done
+    (out / "states" / "A0" / "s02" / "L02.h5").unlink()  # read by the rerun of L03_pressure: up the chain
+    assert {t["id"] for t in plan} - done_steps(out, plan) == {
+        "A0/s02/L01_pressure", "A0/s02/L02_pressure", "A0/s02/L03_pressure", "A0/s02/L03_moduli"}

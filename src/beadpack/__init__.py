@@ -62,6 +62,7 @@ if typing.TYPE_CHECKING:  # the names, for type checkers and editors
     from beadpack.rockphysics.equivalent import equivalent_classic_parameters
     from beadpack.rockphysics.inversion import CoordinationEstimator, coordination_from_velocities
     from beadpack.structure.microstructure import analyse
+    from beadpack.study.archive import archive_campaign
     from beadpack.study.figures import make_figures
     from beadpack.study.report import build_report
     from beadpack.study.runner import run_campaign
@@ -104,6 +105,7 @@ _API = {
     "prepare": ("beadpack.protocols.series", "prepare"),
     "analyse": ("beadpack.structure.microstructure", "analyse"),
     "run_campaign": ("beadpack.study.runner", "run_campaign"),
+    "archive_campaign": ("beadpack.study.archive", "archive_campaign"),
     "load_spec": ("beadpack.study.spec", "load_spec"),
     "MATERIALS": ("beadpack.core.material", "MATERIALS"),
     "NamedMaterial": ("beadpack.core.material", "NamedMaterial"),
@@ -188,6 +190,7 @@ __all__ = [
     "Uniform",
     "__version__",
     "analyse",
+    "archive_campaign",
     "build_report",
     "compress",
     "convert_moduli",

@@ -709,6 +709,27 @@ def campaign_cmd(
     _print_json(res)
 
 
+@command("archive")
+def archive_cmd(
+    results: Path = typer.Argument(..., help="campaign output folder (stop the campaign first)"),
+    dest: Path = typer.Argument(..., help="folder to write the archive to"),
+    force: bool = _force_opt(),
+    quiet: bool = _quiet_opt(),
+) -> None:
+    """Copy a campaign folder with only the states its unfinished steps read: a resumable archive.
+
+    Every record, table, triaxial curve and log is kept; a state is dropped once every step that reads
+    it has run.  ``beadpack campaign SPEC -o DEST`` resumes from the archive and reruns nothing that has
+    a record.  The counts are printed as JSON on stdout."""
+    from beadpack.study.archive import archive_campaign
+
+    res = archive_campaign(results, dest, force=force)
+    log.info("archived %s -> %s: %d files, %.1f MB, %d states kept, %d dropped; %d of %d steps done", results,
+             res["dest"], res["files"], res["bytes"] / 1e6, res["states_kept"], res["states_dropped"], res["done"],
+             res["steps"])  # fmt: skip
+    _print_json(res)
+
+
 @command("figures")
 def figures_cmd(
     results: Path = typer.Argument(..., help="campaign output folder (or its results.parquet / .csv)"),

@@ -14,7 +14,9 @@ dask.distributed cluster (``scheduler="tcp://HOST:PORT"``); see
 :mod:`beadpack.study.executors` (pool workers die with this process).  Each finished step
 is checkpointed atomically: the state (HDF5, :func:`beadpack.io.hdf5.save_packing`)
 first, then the step record (JSON), which marks the step done.  A rerun of the
-same spec skips every step with a record; a changed spec is refused unless
+same spec skips every step with a record (:func:`beadpack.study.archive.done_steps`; a state
+that no unfinished step reads may be gone, as in an archive,
+:func:`~beadpack.study.archive.archive_campaign`); a changed spec is refused unless
 ``new_output=True``.  One run at a time holds an output folder (a lock on
 ``campaign.lock``), and each run first removes the temporary files that killed writers left
 anywhere in it.  The results are one tidy table (a row per sample, level and
@@ -40,6 +42,7 @@ from typing import Any
 
 from beadpack.core.errors import ParameterError
 from beadpack.core.validate import check_grain_count, check_output_path
+from beadpack.study.archive import done_steps
 from beadpack.study.executors import _make_executor, check_executor_options, oversubscription
 from beadpack.study.plan import _sample_dir, build_plan
 from beadpack.study.spec import _STATE_KINDS, CampaignError, CampaignSpec, read_spec, spec_hash
@@ -159,19 +162,6 @@ def _clean_stale(out: Path) -> int:
     from beadpack.io.atomic import remove_stale_temporaries
 
     return remove_stale_temporaries(out, recursive=True)
-
-
-def _step_done(out: Path, task: dict) -> bool:
-    rec = out / task["record"]
-    if not rec.is_file():
-        return False
-    if task["state_out"] and not (out / task["state_out"]).is_file():
-        return False
-    try:
-        json.loads(rec.read_text())
-    except (OSError, ValueError):
-        return False
-    return True
 
 
 def _fmt_record(rec: dict) -> str:
@@ -301,7 +291,7 @@ def _run_locked(ex, spec: CampaignSpec, h: str, plan: list[dict], out: Path, res
         )
         log("WARNING " + msg)
         warnings.warn(msg, stacklevel=3)
-    done = {t["id"] for t in plan if _step_done(out, t)}
+    done = done_steps(out, plan)
     for t in plan:
         if t["id"] in done:
             log(f"SKIP {t['id']} (done)")
