@@ -41,11 +41,18 @@ def voigt_average(C: np.ndarray) -> tuple[float, float]:
 # ---------------------------------------------------------------------------
 
 
+def _contact_sum(A: np.ndarray, k: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """Σ_m A_mᵀ k_m B_m for stacks A (m, 3, i), k (m, 3, 3), B (m, 3, j): two pairwise contractions, since a
+    three-operand einsum loops over all five indices at once (about 10× slower at n = 4000)."""
+    kB = np.matmul(k, B)
+    return np.tensordot(A, kB, axes=([0, 1], [0, 1]))
+
+
 def affine_stiffness(c: Contacts, volume: float, K_N: np.ndarray, K_T: np.ndarray) -> np.ndarray:
     """Voigt (affine) stiffness tensor, 6×6: (1/Ω) Σ_c Aᵀ 𝒦 A (App. D, matrix L of eq. D11, all 6 strains)."""
     A = strain_map(c.branch)
     k = contact_blocks(c.normal, K_N, K_T)
-    return np.einsum("mai,mab,mbj->ij", A, k, A) / volume
+    return _contact_sum(A, k, A) / volume
 
 
 def spin_voigt_stiffness(c: Contacts, volume: float, K_N: np.ndarray, K_T: np.ndarray) -> np.ndarray:
@@ -59,7 +66,8 @@ def spin_voigt_stiffness(c: Contacts, volume: float, K_N: np.ndarray, K_T: np.nd
     A = strain_map(c.branch)
     k = contact_blocks(c.normal, K_N, K_T)
     X = -_cross_matrix(c.branch)  # -[r]×: the relative motion −r × ω
-    L = np.einsum("mai,mab,mbj->ij", A, k, A)
-    M = np.einsum("mai,mab,mbj->ij", A, k, X)
-    N = np.einsum("mai,mab,mbj->ij", X, k, X)
+    kA, kX = np.matmul(k, A), np.matmul(k, X)
+    L = np.tensordot(A, kA, axes=([0, 1], [0, 1]))
+    M = np.tensordot(A, kX, axes=([0, 1], [0, 1]))
+    N = np.tensordot(X, kX, axes=([0, 1], [0, 1]))
     return (L - M @ np.linalg.pinv(N, rcond=1e-12) @ M.T) / volume
