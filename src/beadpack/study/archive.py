@@ -1,6 +1,9 @@
 """A campaign carried in few megabytes: :func:`archive_campaign` copies an output folder with every
 record, table, triaxial curve and log, but only the states that an unfinished step still reads.
 
+The stop states of a finished stress path (``paths/NAME/…/stop_KK.h5``) are dropped too; an unfinished
+path keeps them, since it resumes after its last stop.
+
 Why: a campaign that outlives the machine it runs on (a session, a CI job, a laptop's disk) resumes from
 its archive, which fits in a repository.  A finished pressure level's state is kept only while one of its
 measurements (or the next level) has not run; once the chain has moved on, its record holds all the
@@ -23,7 +26,8 @@ from beadpack.core.errors import ParameterError
 from beadpack.core.validate import check_output_path
 from beadpack.io.atomic import TEMPORARY_NAME
 from beadpack.study.plan import build_plan
-from beadpack.study.spec import CampaignSpec
+from beadpack.study.spec import CampaignSpec, is_path_kind
+from beadpack.study.steps import path_folder
 
 
 def _has_record(out: Path, task: dict) -> bool:
@@ -95,6 +99,9 @@ def archive_campaign(src: str | os.PathLike, dest: str | os.PathLike, *, force: 
     plan = _plan_of(src)
     keep = needed_states(src, plan)
     all_states = {t["state_out"] for t in plan if t["state_out"]}
+    done = done_steps(src, plan)
+    # a finished stress path's stop states: its record and stop files hold what the tables read
+    finished_paths = tuple(path_folder(t) + "/" for t in plan if is_path_kind(t["kind"]) and t["id"] in done)
     tmp = dest.parent / f".{dest.name}.archive-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     n_files = n_bytes = kept = dropped = 0
@@ -104,7 +111,7 @@ def archive_campaign(src: str | os.PathLike, dest: str | os.PathLike, *, force: 
         rel = path.relative_to(src).as_posix()
         if rel == "campaign.lock" or TEMPORARY_NAME.fullmatch(path.name):
             continue
-        if rel in all_states:
+        if rel in all_states or (rel.endswith(".h5") and rel.startswith(finished_paths)):
             if rel not in keep:
                 dropped += 1
                 continue
@@ -121,6 +128,5 @@ def archive_campaign(src: str | os.PathLike, dest: str | os.PathLike, *, force: 
         shutil.rmtree(old, ignore_errors=True)
     else:
         tmp.rename(dest)
-    done = done_steps(src, plan)
     return {"dest": str(dest), "files": n_files, "bytes": n_bytes, "states_kept": kept, "states_dropped": dropped,
             "done": len(done), "steps": len(plan)}  # fmt: skip

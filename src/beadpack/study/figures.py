@@ -4,7 +4,8 @@
 folder and writes ``figNN.png`` and ``figNN.pdf`` for every figure whose columns
 are present, plus ``fig_nu`` (ν* of eq. 22 against P, with the Jia–Mills range);
 Figs. 12–18 come from the triaxial tables beside it (:mod:`beadpack.study.figures_triaxial`), and the
-triaxial module's own PNGs are copied when the campaign made some.  A figure whose
+triaxial module's own PNGs are copied when the campaign made some; the stress paths' figures
+(``path_NAME_SERIES``, :mod:`beadpack.study.figures_paths`) are drawn when it has a ``paths`` table.  A figure whose
 columns are missing is skipped with a note; the notes and the files are listed
 in ``index.json`` and ``README.md`` of the output folder.
 
@@ -595,6 +596,11 @@ def make_figures(
                 shutil.copyfile(png, dst)
                 tri.append(str(dst))
     report["triaxial"] = tri
+    paths = _side_table(results_dir, "paths")  # the stress-path programmes (beadpack.study.figures_paths)
+    if paths is not None and (only is None or "paths" in only):
+        from beadpack.study.figures_paths import path_figures
+
+        report.update(path_figures(paths, out, formats=formats))
     atomic_write_json(out / "index.json", report)
     lines = ["# Figures", ""]
     for fid, r in report.items():

@@ -26,7 +26,7 @@ import numpy as np
 from beadpack.core.errors import ParameterError
 
 #: the tables a report reads (CSV in a tables folder, or parquet in a campaign folder)
-TABLES = ("results", "summary", "triaxial", "triaxial_curves")
+TABLES = ("results", "summary", "triaxial", "triaxial_curves", "paths")
 #: verdict words
 MATCH, DIFFERS, UNTESTED = "match", "differs", "not tested"
 #: two levels are the same pressure when within this factor (the paper's "3 kPa" is the 3.16 kPa level)

@@ -187,6 +187,12 @@ def _fmt_record(rec: dict) -> str:
     for k in ("z_star", "x0", "B", "G", "nu"):
         if isinstance(res.get(k), int | float):
             parts.append(f"{k}={res[k]:.4g}")
+    if isinstance(res.get("stops"), list) and res["stops"]:  # a stress path: its stops and the last one's state
+        last = res["stops"][-1]
+        parts.append(f"stops={len(res['stops'])}")
+        for k in ("eps1", "q_over_p", "eps_v", "G_hh_over_G_hv"):
+            if isinstance(last.get(k), int | float):
+                parts.append(f"last {k}={last[k]:.4g}")
     if rec.get("error"):
         parts.append(f"ERROR {rec['error']}")
     if rec.get("warnings"):

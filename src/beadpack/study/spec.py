@@ -176,6 +176,11 @@ class CampaignSpec:
             at = prog["at"]
             if (at is None and branch != "down") or (at is not None and any(_same_level(pressure, q) for q in at)):
                 kinds.append(triaxial_kind(prog))
+        for prog in self.measure.get("path") or ():
+            if prog["series"] is not None and series not in prog["series"]:
+                continue
+            if prog["branch"] in ("both", branch) and any(_same_level(pressure, q) for q in prog["at"]):
+                kinds.append(path_kind(prog))
         return kinds
 
     def triaxial_programme(self, kind: str) -> dict:
@@ -184,6 +189,13 @@ class CampaignSpec:
             if triaxial_kind(prog) == kind:
                 return prog
         raise CampaignError(f"no triaxial programme makes step kind {kind!r}")
+
+    def path_programme(self, kind: str) -> dict:
+        """The stress-path programme (``name``, ``series``, ``at``, ``branch``, ``options``) a step kind runs."""
+        for prog in self.measure.get("path") or ():
+            if path_kind(prog) == kind:
+                return prog
+        raise CampaignError(f"no stress-path programme makes step kind {kind!r}")
 
     def step_count(self) -> int:
         """Number of steps of the campaign (what :func:`beadpack.study.plan.build_plan` makes)."""
@@ -195,6 +207,16 @@ def triaxial_kind(programme: dict) -> str:
     """Step kind of a triaxial programme: ``triaxial`` (a single ``[measure.triaxial]`` table) or
     ``triaxial_NAME`` (one of the named ``[[measure.triaxial]]`` programmes)."""
     return f"triaxial_{programme['name']}" if programme["name"] else "triaxial"
+
+
+def path_kind(programme: dict) -> str:
+    """Step kind of a stress-path programme (``[[measure.path]]``): ``path_NAME``."""
+    return f"path_{programme['name']}"
+
+
+def is_path_kind(kind: str) -> bool:
+    """Whether a step kind runs a stress-path programme."""
+    return kind.startswith("path_")
 
 
 def _round_sig(x: float) -> float:
@@ -344,7 +366,7 @@ def _keyword_parameters(fn: Callable) -> tuple[set, bool]:
 
 _TOP_KEYS = {"name", "description", "output", "n", "samples", "seeds", "series", "pressure", "measure", "protocol"}
 _PRESSURE_KEYS = {"preset", "levels", "start", "peak", "per_decade", "prep", "series"}
-_MEASURE_KEYS = {"analyse", "moduli", "triaxial"}
+_MEASURE_KEYS = {"analyse", "moduli", "triaxial", "path"}
 _PROTOCOL_KEYS = set(PROTOCOL_TARGETS) | {"require_equilibrium", "prepare"}
 _MODULI_KEYS = {"enabled", "frictionless_series", "model", "solver", "criteria", "strict"}
 #: criteria of the moduli's equilibrium check (the other two do not apply: see moduli())
@@ -400,6 +422,7 @@ def parse_spec(data: dict, *, source: str = "<spec>", base_dir: str | os.PathLik
     measure: dict[str, Any] = {"analyse": _bool(src, "measure.analyse", me.get("analyse", True))}
     measure["moduli"] = _parse_moduli(src, me.get("moduli", True), series)
     measure["triaxial"] = _parse_triaxial_programmes(src, me.get("triaxial", False), series)
+    measure["path"] = _parse_path_programmes(src, me.get("path"), series)
 
     protocol = _parse_protocol(src, data.get("protocol", {}), series, n)
 
@@ -422,6 +445,15 @@ def parse_spec(data: dict, *, source: str = "<spec>", base_dir: str | os.PathLik
         for p in prog["at"] or ():
             if not any(_same_level(p, q) for q in all_p):
                 raise _err(src, f"{where}.at = {p:g} Pa is not one of the pressure levels of series {list(own)}")
+    for prog in measure["path"] or ():
+        own = prog["series"] if prog["series"] is not None else spec.series
+        on_branch = {p for s in own for p, b in spec.levels(s) if prog["branch"] in ("both", b)}
+        for k, p in enumerate(prog["at"]):
+            if not any(_same_level(p, q) for q in on_branch):
+                branch = "" if prog["branch"] == "both" else f" on the {prog['branch']!r} branch"
+                raise _err(src, f"measure.path.{prog['name']}.at[{k}] = {p:g} Pa is not one of the pressure levels"
+                                f"{branch} of series {list(own)} (levels: "
+                                f"{', '.join(f'{q:g}' for q in sorted(on_branch))} Pa)")  # fmt: skip
     steps = spec.step_count()
     if steps > MAX_STEPS:
         raise _err(src, f"the campaign would have {steps} steps (samples = {samples}, {len(series)} series and their "
@@ -657,6 +689,94 @@ def _parse_triaxial(src: str, tr: Any, where: str = "measure.triaxial") -> dict 
     return {"options": opts, "at": at}
 
 
+# -- stress paths ----------------------------------------------------------------
+
+#: spec keys of a ``[[measure.path]]`` programme that are not options of the path
+_PATH_PROGRAMME_KEYS = ("name", "series", "at", "branch")
+#: spec key -> :class:`~beadpack.experiments.path.PathOptions` field, where they differ (``path`` is the
+#: CLI's ``--path``, the field ``kind``)
+_PATH_FIELD = {"path": "kind"}
+
+
+def path_option_keys() -> tuple[str, ...]:
+    """The option keys of a ``[[measure.path]]`` table: the fields of ``PathOptions`` (``kind`` as ``path``)."""
+    from beadpack.experiments.path import PathOptions
+
+    back = {v: k for k, v in _PATH_FIELD.items()}
+    return tuple(back.get(f.name, f.name) for f in dataclasses.fields(PathOptions))
+
+
+def _path_value(src: str, key: str, field: str, v: Any) -> Any:
+    """The type of one path option (its range is checked by ``PathOptions``): TOML strings are no numbers."""
+    if field in ("kind", "stop_kind"):
+        if not isinstance(v, str):
+            raise _err(src, f"{key} = {show(v)} must be a string")
+        return v
+    if field in ("stops", "ratios"):
+        if not isinstance(v, list) or not v:
+            what = "increasing numbers" if field == "stops" else "three numbers (Δσ₁, Δσ₂, Δσ₃)"
+            raise _err(src, f"{key} = {show(v)} must be a non-empty list of {what}")
+        return [_number(src, f"{key}[{j}]", x) for j, x in enumerate(v)]
+    if field == "relax_max_steps":
+        return _integer(src, key, v, 1, MAX_ENGINE_STEPS)
+    return _number(src, key, v)
+
+
+def _parse_path_programmes(src: str, raw: Any, series: list) -> list[dict] | None:
+    """``[[measure.path]]``: named stress-path programmes (:func:`beadpack.experiments.path.run_path`), each with
+    ``name``, ``series`` (default: all), ``at`` (levels, required), ``branch`` (``up``, the default, ``down`` or
+    ``both``) and the options of ``PathOptions``, checked by building it: step kinds ``path_NAME``."""
+    from beadpack.experiments.path import PathOptions
+
+    if raw is None:
+        return None
+    if isinstance(raw, dict):
+        raw = [raw]
+    if not isinstance(raw, list) or not raw:
+        raise _err(src, f"measure.path = {show(raw)} must be a list of tables ([[measure.path]], each with a name)")
+    allowed = {*_PATH_PROGRAMME_KEYS, *path_option_keys()}
+    progs: list[dict] = []
+    for k, item in enumerate(raw):
+        if not isinstance(item, dict):
+            raise _err(src, f"measure.path[{k}] = {show(item)} must be a table of path options")
+        name = item.get("name")
+        if not isinstance(name, str) or not _PROGRAMME_NAME.fullmatch(name):
+            raise _err(src, f"measure.path[{k}].name = {show(name)} must be a lower-case identifier "
+                            "(a-z, 0-9, _; at most 40 characters)")  # fmt: skip
+        if any(p["name"] == name for p in progs):
+            raise _err(src, f"measure.path[{k}].name = {name!r} repeats a programme name")
+        where = f"measure.path.{name}"
+        _check_keys(src, f"table {where}", item, allowed)
+        own = item.get("series")
+        if own is not None:
+            if not isinstance(own, list) or not own or any(s not in series for s in own) or len(set(own)) < len(own):
+                raise _err(src, f"{where}.series = {show(own)} must be a list of distinct series of the campaign "
+                                f"{series}")  # fmt: skip
+            own = [s for s in series if s in own]
+        branch = item.get("branch", "up")
+        if branch not in ("up", "down", "both"):
+            raise _err(src, f"{where}.branch = {show(branch)} must be one of 'up', 'down', 'both'")
+        at = item.get("at")
+        if not isinstance(at, list) or not at:
+            raise _err(src, f"{where}.at = {show(at)} must be a non-empty list of pressure levels (Pa), "
+                            "each one of the series' levels")  # fmt: skip
+        at = [_pressure(src, f"{where}.at[{j}]", v) for j, v in enumerate(at)]
+        given = {}
+        for key, v in item.items():
+            if key in _PATH_PROGRAMME_KEYS:
+                continue
+            field = _PATH_FIELD.get(key, key)
+            given[field] = _path_value(src, f"{where}.{key}", field, v)
+        try:
+            opts = PathOptions(**given)
+        except ParameterError as exc:  # its message starts with the option's name: the CLI's, as the spec's
+            raise _err(src, f"{where}.{exc}") from None
+        full = opts.to_dict()
+        progs.append({"name": name, "series": own, "at": at, "branch": branch,
+                      "options": {f: full[f] for f in given}})  # fmt: skip
+    return progs
+
+
 # -- protocol ------------------------------------------------------------------
 
 
@@ -808,4 +928,4 @@ def spec_hash(spec: CampaignSpec) -> str:
 
 
 #: (table, key) of spec keys newer than the hash: left out of it while unset (``protocol.psd``, issue #15)
-_KEYS_HASHED_WHEN_SET = (("protocol", "psd"),)
+_KEYS_HASHED_WHEN_SET = (("protocol", "psd"), ("measure", "path"))

@@ -9,8 +9,10 @@ which marks the step done.  The spec's keys reach the functions as keyword argum
 is filtered here, a key that cannot be applied was refused when the spec was read.
 
 Each step runs numba on one thread (the pool already gives every core a worker).  A failed
-measurement (a :class:`~beadpack.core.errors.BeadpackError` of the moduli or the triaxial test)
-is recorded as data, with its error, and the chain goes on; any other failure fails the step.
+measurement (a :class:`~beadpack.core.errors.BeadpackError` of the moduli, the triaxial test or a
+stress path) is recorded as data, with its error, and the chain goes on; any other failure fails the
+step.  A stress-path step (``path_NAME``) runs :func:`beadpack.experiments.path.run_path` on its level's
+state into ``paths/NAME/SERIES_sNN_LNN/``; a rerun of a killed one resumes after its last finished stop.
 """
 
 from __future__ import annotations
@@ -29,7 +31,9 @@ from beadpack.study.spec import (
     COMPRESS_TO,
     DEFAULT_PREPARE,
     CampaignError,
+    is_path_kind,
     moduli_kwargs,
+    path_kind,
     protocol_kwargs,
     resolve_function,
     triaxial_kind,
@@ -112,7 +116,76 @@ def _measure(p, task: dict, out_dir: Path) -> dict:
         res = triaxial_test(p, **dict(prog["options"]))
         write_outputs(res, tdir)  # the triaxial module's own table, record and figure
         return res.to_dict()
+    if is_path_kind(kind):
+        from beadpack.experiments.path import PathOptions, run_path
+
+        prog = next(g for g in spec["measure"].get("path") or () if path_kind(g) == kind)
+        # the level's state is only read; run_path resumes in its folder after the last finished stop
+        folder = out_dir / path_folder(task)
+        folder.parent.mkdir(parents=True, exist_ok=True)  # run_path makes the folder, not its parents
+        _follow_moved_campaign(folder, out_dir / task["state_in"], task["state_in"])
+        run_path(out_dir / task["state_in"], folder, PathOptions(**prog["options"]))
+        return path_result(out_dir, task)
     raise CampaignError(f"unknown step kind {kind!r}")  # pragma: no cover
+
+
+def path_folder(task: dict) -> str:
+    """The folder of a stress-path step, relative to the output folder: ``paths/NAME/SERIES_sNN_LNN``."""
+    name = task["kind"].removeprefix("path_")
+    return f"paths/{name}/{task['series']}_s{task['sample']:02d}_L{task['level']:02d}"
+
+
+def _follow_moved_campaign(folder: Path, state: Path, rel: str) -> None:
+    """Point the ``path.json`` of a campaign that moved (an archive resumed elsewhere) at the level's state in
+    the new folder, so that ``run_path`` resumes its finished stops instead of refusing them as another path's.
+
+    Only a source that names the same campaign-relative state (``states/SERIES/sNN/LNN.h5``) is changed; the
+    options are left for ``run_path`` to compare.
+    """
+    import json
+
+    from beadpack.experiments.path import SPEC_NAME
+    from beadpack.io.atomic import atomic_write_json
+
+    f = folder / SPEC_NAME
+    try:
+        old = json.loads(f.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return
+    src, new = old.get("source") if isinstance(old, dict) else None, str(state.resolve())
+    if isinstance(src, str) and src != new and Path(src).as_posix().endswith("/" + rel):
+        atomic_write_json(f, {**old, "source": new})
+
+
+def path_result(out_dir: Path, task: dict) -> dict:
+    """The record of a stress-path step: its folder and its finished stops, in order.
+
+    Each stop is the row of ``path.csv`` (:meth:`~beadpack.experiments.path.PathStop.to_row`) with the 6×6
+    ``C``, the ``fabric`` and the analysis's ``z_star`` and ``x0``, read from ``stop_KK.json``; the stops
+    finished before a failure are kept.
+    """
+    import dataclasses
+    import itertools
+    import json
+
+    from beadpack.experiments.path import PathStop
+
+    folder = path_folder(task)
+    where = Path(out_dir) / folder
+    fields = {f.name for f in dataclasses.fields(PathStop)}
+    stops = []
+    for k in itertools.count():
+        try:
+            rec = json.loads((where / f"stop_{k:02d}.json").read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            break
+        if not isinstance(rec, dict) or not (where / str(rec.get("state"))).is_file():
+            break
+        stop = PathStop(**{key: v for key, v in rec.items() if key in fields})
+        ana = rec.get("analysis") or {}
+        stops.append({**stop.to_row(), "C": stop.C, "fabric": stop.fabric, "z_star": ana.get("z_star"),
+                      "x0": ana.get("x0")})  # fmt: skip
+    return {"folder": folder, "stops": stops}
 
 
 def _execute_step(task: dict, out_dir: Path) -> dict:
@@ -135,7 +208,7 @@ def _execute_step(task: dict, out_dir: Path) -> dict:
                 try:
                     rec["result"] = _measure(p, task, out_dir)
                 except BeadpackError as exc:  # a failed measurement is data, not a dead chain
-                    rec["result"] = None
+                    rec["result"] = path_result(out_dir, task) if is_path_kind(kind) else None
                     rec["error"] = f"{type(exc).__name__}: {exc}"
             rec["warnings"] = [str(w.message) for w in caught]
     if kind in _STATE_KINDS:

@@ -3,9 +3,10 @@
 :func:`write_tables` reads the step records of an output folder and writes ``results.{parquet,csv}``
 (one row per sample, level and moduli variant: the pressure step's ``eq_*`` columns, the analysis,
 the moduli, the triaxial test with the prefix ``triax_``) and ``summary.{parquet,csv}`` (mean and
-s.d. over samples), and ``triaxial.{parquet,csv}`` when the campaign ran triaxial tests (one row per
-test and programme).  Nested values are flattened by :func:`flatten`; wall-clock times are left out,
-so identical runs give identical tables.  Lists too long to expand are stored as JSON text written
+s.d. over samples), ``triaxial.{parquet,csv}`` when the campaign ran triaxial tests (one row per
+test and programme), and ``paths.{parquet,csv}`` when it ran stress paths (one row per stop).
+Nested values are flattened by :func:`flatten`; wall-clock times are left out, so identical runs give
+identical tables.  Lists too long to expand are stored as JSON text written
 by :func:`beadpack.core.records.to_json`, the one JSON coercion of beadpack.
 """
 
@@ -22,7 +23,7 @@ import numpy as np
 from beadpack.core.errors import ParameterError
 from beadpack.core.records import to_json
 from beadpack.study.plan import build_plan
-from beadpack.study.spec import KEY_COLUMNS, CampaignSpec
+from beadpack.study.spec import KEY_COLUMNS, CampaignSpec, is_path_kind
 
 # ---------------------------------------------------------------------------
 # results: tidy table and summary
@@ -150,6 +151,55 @@ def _collect_triaxial(out: Path, plan: list[dict]) -> list[dict]:
     return rows
 
 
+def _collect_paths(out: Path, plan: list[dict]) -> list[dict]:
+    """One row per stop of every stress-path step: the keys, the programme, ``stop`` and the stop's record
+    (the ``path.csv`` row, the 6×6 ``C_11``…``C_66``, ``fabric_11``…, ``z_star``, ``x0``); wall times left out."""
+    rows = []
+    for t in plan:
+        if not is_path_kind(t["kind"]) or not (out / t["record"]).is_file():
+            continue
+        rec = json.loads((out / t["record"]).read_text())
+        res = rec.get("result") or {}
+        key = {"series": t["series"], "programme": t["kind"].removeprefix("path_"), "sample": t["sample"],
+               "seed": t["seed"], "level": t["level"], "branch": t["branch"], "P_target": t["P_target"],
+               "n": t["spec"]["n"]}  # fmt: skip
+        stops = res.get("stops") or ()
+        for stop in stops:
+            row = {**key, "stop": stop.get("index")}
+            row.update({k: v for k, v in flatten(stop).items() if k != "index" and not k.startswith("seconds_")})
+            row["folder"] = res.get("folder")
+            if rec.get("error"):
+                row["path_error"] = rec["error"]
+            rows.append(row)
+        if rec.get("error") and not stops:  # a path that failed before its first stop: one row that says so
+            rows.append({**key, "stop": math.nan, "folder": res.get("folder"), "path_error": rec["error"]})
+    return rows
+
+
+#: the key columns of the paths table
+PATH_KEY_COLUMNS = ("series", "programme", "sample", "seed", "level", "branch", "P_target", "n", "stop")
+#: columns of the paths table that follow its keys (the others come after them, in the records' order)
+_PATH_FIRST = (
+    "target", "stop_kind", "q_over_p", "p", "q", "eps1", "eps2", "eps3", "eps_v", "phi", "z", "z_star", "x0",
+    "C11", "C33", "C44", "C66", "C13", "G_hh", "G_hv", "G_hh_over_G_hv", "ti_residual", "B", "G", "fabric_axial",
+    "fabric_anisotropy", "converged",
+)  # fmt: skip
+
+
+def _paths_frame(rows: list[dict], plan: list[dict]):
+    """The paths table, sorted by series (in the campaign's order), programme, sample, level and stop."""
+    import pandas as pd
+
+    df = pd.DataFrame(rows)
+    if df.empty:
+        return pd.DataFrame(columns=list(PATH_KEY_COLUMNS))
+    rank = {s: k for k, s in enumerate(dict.fromkeys(t["series"] for t in plan))}
+    df = df.sort_values(["series", "programme", "sample", "level", "stop"], kind="stable",
+                        key=lambda c: c.map(rank) if c.name == "series" else c)  # fmt: skip
+    first = [c for c in (*PATH_KEY_COLUMNS, *_PATH_FIRST) if c in df.columns]
+    return df[first + [c for c in df.columns if c not in first]].reset_index(drop=True)
+
+
 #: columns of the triaxial curves kept in the campaign's long table (the per-test CSV keeps them all)
 CURVE_COLUMNS = ("eps1", "q_over_P", "eps_v", "pressure", "phase", "time")
 #: rows kept per curve: raw runs are thinned evenly, the first and last rows always kept
@@ -228,6 +278,8 @@ def write_tables(out: Path, spec: CampaignSpec | None = None, plan: list[dict] |
         curves = _collect_triaxial_curves(out, plan)
         if curves is not None:
             tables.append(("triaxial_curves", curves))
+    if any(is_path_kind(t["kind"]) for t in plan):
+        tables.append(("paths", _paths_frame(_collect_paths(out, plan), plan)))
     paths = {}
     for name, table in tables:
         pq = out / f"{name}.parquet"
