@@ -1,6 +1,6 @@
 """Linear solvers for the reduced grain block K of eq. (13), several right-hand sides at once.
 
-* ``"cholmod"``: supernodal Cholesky factor, METIS ordering (scikit-sparse, optional), exact to
+* ``"cholmod"``: supernodal Cholesky factor, METIS ordering of the grains (scikit-sparse, optional), exact to
   round-off; a failed factor (a null vector) is redone with a tiny shift and refined (:class:`_Refined`);
 * ``"cg"``: conjugate gradient on all right-hand sides in lockstep, block-Jacobi (per-grain 6×6)
   preconditioned, relative residual 1e-9;
@@ -95,15 +95,38 @@ class _Solver:
         raise NotImplementedError
 
 
+def group_ordering(K: sp.spmatrix, groups: np.ndarray) -> np.ndarray:
+    """A fill-reducing DOF permutation from METIS on the graph of the DOF groups (the grains).
+
+    The grain graph has 1/6 of the DOFs and 1/36 of the entries, so CHOLMOD's METIS orders it about 5× faster
+    than the DOF graph, for the same fill to ±5 % (benchmarks/bench_ordering.py); each grain's DOFs stay
+    together, in their own order.
+    """
+    n = K.shape[0]
+    groups = np.asarray(groups, dtype=np.int64)
+    ng = int(groups.max()) + 1 if n else 0
+    S = sp.csr_matrix((np.ones(n), (np.arange(n), groups)), shape=(n, ng))
+    pattern = abs(sp.csr_matrix(K))
+    G = (S.T @ pattern @ S).tocsc()
+    G.data[:] = 1.0
+    G = G + sp.identity(ng, format="csc") * float(ng)  # a definite matrix of the same pattern, for analyze
+    order = _cholmod_analyze(G, mode="simplicial", ordering_method="metis").P()
+    rank = np.empty(ng, dtype=np.int64)
+    rank[order] = np.arange(ng)
+    return np.argsort(rank[groups], kind="stable")
+
+
 class _CholmodSolver(_Solver):
     name = "cholmod"
 
     def __init__(self, K: sp.csr_matrix, groups: np.ndarray, beta: float = 0.0, shift_on_failure: float = 0.0):
         _warn_slow_blas()
         t = time.perf_counter()
-        A = sp.csc_matrix(K)
+        # the DOFs in the order of the grain graph's METIS ordering (group_ordering), factorised as they come
+        self.perm = group_ordering(K, groups)
+        A = sp.csc_matrix(sp.csr_matrix(K)[self.perm][:, self.perm])
         # one symbolic analysis, kept for a shifted retry
-        self.f = _cholmod_analyze(A, mode="supernodal", ordering_method="metis")
+        self.f = _cholmod_analyze(A, mode="supernodal", ordering_method="natural")
         self.failure: _FactorFailure | None = None
         try:
             # supernodal LLᵀ fails on a matrix that is not positive definite (simplicial LDLᵀ would not)
@@ -112,7 +135,7 @@ class _CholmodSolver(_Solver):
             col = getattr(exc, "column", None)
             if col is not None:
                 try:
-                    col = int(self.f.P()[col])
+                    col = int(self.perm[int(self.f.P()[col])])
                 except Exception:  # pragma: no cover - defensive
                     col = None
             self.failure = _FactorFailure(str(exc), None if col is None else int(col))
@@ -122,7 +145,10 @@ class _CholmodSolver(_Solver):
         self.info = {"factor_s": time.perf_counter() - t}
 
     def solve(self, B):
-        return self.f(B)
+        B = np.asarray(B)
+        x = np.empty_like(B, dtype=np.float64)
+        x[self.perm] = self.f(B[self.perm])
+        return x
 
 
 class _Refined(_Solver):
