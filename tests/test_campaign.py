@@ -766,3 +766,50 @@ def test_missing_needed_state_reruns_its_step(reference, tmp_path):
     (out / "states" / "A0" / "s02" / "L02.h5").unlink()  # read by the rerun of L03_pressure: up the chain
     assert {t["id"] for t in plan} - done_steps(out, plan) == {
         "A0/s02/L01_pressure", "A0/s02/L02_pressure", "A0/s02/L03_pressure", "A0/s02/L03_moduli"}
+
+
+def test_a_sample_shares_one_jammed_gas_among_a_a0_and_c():
+    """The paper's plan computes the jammed gas of A, A0 and C once per sample (a gas step of A), and their
+    preparations start from it; B, D and Z keep their own gas; step_count counts the gas steps."""
+    from beadpack.study.plan import build_plan
+
+    root = Path(__file__).resolve().parents[1]
+    spec = load_spec(root / "examples" / "paper.toml")
+    plan = build_plan(spec)
+    assert len(plan) == spec.step_count()
+    gas = [t for t in plan if t["kind"] == "gas"]
+    assert [t["id"] for t in gas] == [f"A/s{k:02d}/L00_gas" for k in range(1, spec.samples + 1)]
+    by_id = {t["id"]: t for t in plan}
+    for k in range(1, spec.samples + 1):
+        for s in ("A", "A0", "C"):
+            prep = by_id[f"{s}/s{k:02d}/L00_prep"]
+            assert prep["needs"] == [f"A/s{k:02d}/L00_gas"] and prep["state_in"] == f"states/A/s{k:02d}/L00_gas.h5"
+        for s in ("B", "D", "Z"):
+            prep = by_id[f"{s}/s{k:02d}/L00_prep"]
+            assert prep["needs"] == [] and prep["state_in"] is None
+    # one series alone, or another pressure for one of them: nothing to share
+    one = parse_spec({"n": 32, "samples": 1, "series": ["A", "D"], "pressure": {"levels": [1e5]}})
+    assert not [t for t in build_plan(one) if t["kind"] == "gas"]
+    apart = parse_spec({"n": 32, "samples": 1, "series": ["A", "A0"], "pressure": {
+        "levels": [1e5], "series": {"A0": {"levels": [1e5], "prep": 2e4}}}})
+    assert not [t for t in build_plan(apart) if t["kind"] == "gas"]
+
+
+def test_campaign_with_a_shared_gas_equals_own_preparations(tmp_path):
+    """A tiny real campaign of A and A0 (one gas step for both): each level-1 state equals the state that
+    prepare() and compress_to make on their own, bit for bit."""
+    from beadpack.io.hdf5 import load_packing
+    from beadpack.protocols.compression import compress_to
+    from beadpack.protocols.series import prepare
+
+    spec = tmp_path / "s.toml"
+    spec.write_text(f'n = 48\nsamples = 1\nseeds = [2]\nseries = ["A", "A0"]\noutput = "{tmp_path / "out"}"\n'
+                    '[pressure]\nlevels = [2e4]\n[measure]\nanalyse = false\nmoduli = false\n')
+    res = run_campaign(spec, workers=0, progress=False)
+    out = Path(res["output"])
+    assert res["steps"] == 5 and (out / "steps" / "A" / "s01" / "L00_gas.json").is_file()
+    for s in ("A", "A0"):
+        ref = prepare(s, 48, 1e4, seed=2)
+        compress_to(ref, 2e4)
+        got = load_packing(out / "states" / s / "s01" / "L01.h5")
+        assert np.array_equal(got.pos, ref.pos) and np.array_equal(got.L, ref.L), s

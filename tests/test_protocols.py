@@ -213,3 +213,29 @@ def test_bad_input():
         prepare("A", 100, colour="red")
     with pytest.raises(ParameterError, match="material"):
         PrepareOptions(material="glass")
+
+
+def test_shared_jammed_gas_gives_the_same_states_bit_for_bit(tmp_path):
+    """A, A0 and C of one seed start from one jammed gas (a campaign's gas step): prepared from it, through an
+    HDF5 file, each is the state that its own full preparation makes, exactly."""
+    from beadpack.io.hdf5 import load_packing, save_packing
+    from beadpack.protocols.series import jammed_gas, prepare
+
+    n, seed = 128, 4
+    gas = jammed_gas("A", n, seed=seed)
+    save_packing(gas, tmp_path / "gas.h5")
+    loaded = load_packing(tmp_path / "gas.h5")
+    for series in ("A", "A0", "C"):
+        ref = prepare(series, n, seed=seed)
+        p = prepare(series, n, seed=seed, gas=loaded)
+        assert np.array_equal(p.pos, ref.pos) and np.array_equal(p.L, ref.L), series
+        assert np.array_equal(p.tangential, ref.tangential) and np.array_equal(p.vel, ref.vel), series
+        assert p.step == ref.step, series
+        assert "jammed_gas" in loaded.meta and "jammed_gas" not in p.meta  # the given gas is not changed
+    # a gas of another recipe is refused, naming both
+    with pytest.raises(ParameterError, match="gas = the jammed gas of .*seed 4.*not of this preparation.*seed 5"):
+        prepare("A", n, seed=5, gas=loaded)
+    with pytest.raises(ParameterError, match="series 'D' does not start from a shared jammed gas"):
+        prepare("D", n, seed=seed, gas=loaded)
+    with pytest.raises(ParameterError, match="only A, A0, C"):
+        jammed_gas("B", n, seed=seed)

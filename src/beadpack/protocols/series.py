@@ -20,7 +20,14 @@ from beadpack.engine.state import Packing
 from beadpack.protocols.compression import set_friction
 from beadpack.protocols.gas import compress_gas, gas_velocity
 from beadpack.protocols.sliding import release_sliding
-from beadpack.protocols.stages import FAST_CUNDALL, GAS_INERTIA, GAS_VELOCITY, QUASISTATIC_INERTIA, equilibrate
+from beadpack.protocols.stages import (
+    FAST_CUNDALL,
+    GAS_INERTIA,
+    GAS_VELOCITY,
+    QUASISTATIC_INERTIA,
+    _minimise_and_check,
+    equilibrate,
+)
 from beadpack.protocols.vibration import CRecipe, vibrate
 
 _GAS = {"inertia": GAS_INERTIA, "zeta": None, "velocity": GAS_VELOCITY}
@@ -44,6 +51,12 @@ SERIES = {
     },
     "Z": {"assembly_mu": math.inf, "final_mu": math.inf, "pressure": 1e3, "gas": _GAS},
 }
+
+
+#: series whose preparations start from the same jammed gas (stage 1, for the same seed, n, pressure and
+#: options): A's frictionless gas, which A0 finishes without friction and C vibrates.  A campaign computes it once
+#: per sample (a ``gas`` step, :func:`jammed_gas`) instead of once per series.
+SHARED_GAS = {"A": "A", "A0": "A", "C": "A"}
 
 
 @dataclass(frozen=True)
@@ -102,6 +115,67 @@ class PrepareOptions:
         return d
 
 
+def _options(opts: PrepareOptions | None, fields: dict) -> PrepareOptions:
+    opts = opts if opts is not None else PrepareOptions()
+    if fields:
+        unknown = sorted(set(fields) - {f.name for f in dataclasses.fields(PrepareOptions)})
+        if unknown:
+            raise ParameterError(f"prepare() got {', '.join(unknown)}: not fields of PrepareOptions")
+        opts = dataclasses.replace(opts, **fields)
+    return opts
+
+
+def _gas_recipe(series: str, n: int, pressure: float | None, seed: int, opts: PrepareOptions) -> dict:
+    """What stage 1 of a series' preparation (the gas, compressed until jammed) depends on."""
+    if series not in SERIES:
+        raise ParameterError(f"series = {series!r} is not one of {', '.join(SERIES)}")
+    n = check_grain_count("n", n)
+    pressure = SERIES[series]["pressure"] if pressure is None else pressure
+    check_range("pressure", pressure, 0.0, math.inf, low_open=True)
+    base = SHARED_GAS.get(series, series)
+    gas = SERIES[base]["gas"]
+    return {
+        "base": base, "n": n, "pressure": float(pressure), "seed": seed, "mu0": SERIES[base]["assembly_mu"],
+        "gas_inertia": gas["inertia"] if opts.gas_inertia is None else opts.gas_inertia,
+        "gas_zeta": gas["zeta"] if opts.gas_zeta is None else opts.gas_zeta,
+        "gas_velocity": gas["velocity"] if opts.gas_velocity is None else opts.gas_velocity,
+        "gas_cundall": opts.gas_cundall, "phi0": opts.phi0, "max_steps": opts.max_steps,
+        "material": opts.material.to_dict(), "diameter": opts.diameter, "psd": opts.psd.to_dict(),
+    }  # fmt: skip
+
+
+def _stops_after_gas(series: str) -> bool:
+    """Whether the preparation goes on from the jammed gas without its final equilibration (friction follows)."""
+    rec = SERIES[series]
+    return series == "C" or rec["final_mu"] != SERIES[SHARED_GAS.get(series, series)]["assembly_mu"]
+
+
+def jammed_gas(
+    series: str,
+    n: int,
+    pressure: float | None = None,
+    *,
+    seed: int = 0,
+    options: PrepareOptions | None = None,
+    **fields,
+) -> Packing:
+    """Stage 1 of :func:`prepare` for a series of :data:`SHARED_GAS`: its gas compressed until jammed.  A MAKE step.
+
+    ``prepare(s, ..., gas=jammed_gas(s, ...))`` gives the state that ``prepare(s, ...)`` gives, bit for bit, for
+    every ``s`` that shares the gas (A, A0, C); the recipe is recorded in ``meta["jammed_gas"]`` and checked there.
+    """
+    opts = _options(options, fields)
+    if series not in SHARED_GAS:
+        raise ParameterError(f"series = {series!r}: only {', '.join(SHARED_GAS)} start from a shared jammed gas")
+    rec = _gas_recipe(series, n, pressure, seed, opts)
+    p = compress_gas(rec["n"], rec["pressure"], seed=seed, mu=rec["mu0"], material=opts.material,
+                     diameter=opts.diameter, phi0=opts.phi0, velocity=gas_velocity(rec["gas_velocity"], opts.material),
+                     inertia=rec["gas_inertia"], cundall=opts.gas_cundall, max_steps=opts.max_steps,
+                     gas_zeta=rec["gas_zeta"], final=False, psd=opts.psd)  # fmt: skip
+    p.meta["jammed_gas"] = rec
+    return p
+
+
 def prepare(
     series: str,
     n: int,
@@ -109,6 +183,7 @@ def prepare(
     *,
     seed: int = 0,
     options: PrepareOptions | None = None,
+    gas: Packing | None = None,
     **fields,
 ) -> Packing:
     """Assemble a packing of the given series (§III; paper I).  A MAKE step: returns a new packing.
@@ -129,32 +204,37 @@ def prepare(
     100) and reach full equilibrium with μ = 0.3.  Every stage is logged in ``meta["stages"]``, the
     recipe in ``meta["prepare"]``, the grain-size distribution in ``meta["psd"]`` (``options.psd``,
     e.g. ``prepare("A", 1000, psd="bi:ratio=2,fraction=0.5")``).
+
+    ``gas``: the series' jammed gas from :func:`jammed_gas` (same n, pressure, seed and options; refused
+    otherwise), which skips stage 1: A, A0 and C of one seed share it.  It is not changed.
     """
-    if series not in SERIES:
-        raise ParameterError(f"series = {series!r} is not one of {', '.join(SERIES)}")
-    opts = options if options is not None else PrepareOptions()
-    if fields:
-        unknown = sorted(set(fields) - {f.name for f in dataclasses.fields(PrepareOptions)})
-        if unknown:
-            raise ParameterError(f"prepare() got {', '.join(unknown)}: not fields of PrepareOptions")
-        opts = dataclasses.replace(opts, **fields)
-    n = check_grain_count("n", n)
+    opts = _options(options, fields)
+    gas_rec = _gas_recipe(series, n, pressure, seed, opts)  # checks series, n and pressure
     rec = SERIES[series]
-    pressure = rec["pressure"] if pressure is None else pressure
-    check_range("pressure", pressure, 0.0, math.inf, low_open=True)
-    base = "A" if series == "C" else series
-    gas = SERIES[base]["gas"]
-    gas_inertia = gas["inertia"] if opts.gas_inertia is None else opts.gas_inertia
-    gas_zeta = gas["zeta"] if opts.gas_zeta is None else opts.gas_zeta
-    gas_v = gas["velocity"] if opts.gas_velocity is None else opts.gas_velocity
+    n, pressure = gas_rec["n"], gas_rec["pressure"]
+    gas_inertia, gas_zeta, gas_v = gas_rec["gas_inertia"], gas_rec["gas_zeta"], gas_rec["gas_velocity"]
     t0 = time.perf_counter()
-    mu0 = SERIES[base]["assembly_mu"]
+    mu0 = gas_rec["mu0"]
     cundall, inertia, max_steps = opts.cundall, opts.inertia, opts.max_steps
-    p = compress_gas(n, pressure, seed=seed, mu=mu0, material=opts.material, diameter=opts.diameter,
-                     phi0=opts.phi0, velocity=gas_velocity(gas_v, opts.material), inertia=gas_inertia,
-                     cundall=opts.gas_cundall, max_steps=max_steps, gas_zeta=gas_zeta,
-                     final=not (series == "C" or rec["final_mu"] != mu0), final_cundall=cundall,
-                     final_inertia=inertia, psd=opts.psd)  # fmt: skip
+    final = not _stops_after_gas(series)
+    if gas is not None:
+        if series not in SHARED_GAS:
+            raise ParameterError(f"gas: series {series!r} does not start from a shared jammed gas "
+                                 f"(only {', '.join(SHARED_GAS)})")  # fmt: skip
+        if not isinstance(gas, Packing) or gas.meta.get("jammed_gas") != gas_rec:
+            given = gas.meta.get("jammed_gas") if isinstance(gas, Packing) else gas
+            raise ParameterError(f"gas = the jammed gas of {_recipe_line(given)}, not of this preparation "
+                                 f"({_recipe_line(gas_rec)})")  # fmt: skip
+        p = gas.copy()
+        del p.meta["jammed_gas"]
+        if final:  # A0: the frictionless finish that jam() would have run (enthalpy minimum, MD check)
+            ctl = CellControl.isotropic(pressure, inertia=inertia)
+            _minimise_and_check(p, pressure, ctl, cundall, max_steps)
+    else:
+        p = compress_gas(n, pressure, seed=seed, mu=mu0, material=opts.material, diameter=opts.diameter,
+                         phi0=opts.phi0, velocity=gas_velocity(gas_v, opts.material), inertia=gas_inertia,
+                         cundall=opts.gas_cundall, max_steps=max_steps, gas_zeta=gas_zeta, final=final,
+                         final_cundall=cundall, final_inertia=inertia, psd=opts.psd)  # fmt: skip
     c_recipe = opts.c_recipe or CRecipe()
     if series == "C":
         set_friction(p, 0.3)
@@ -172,6 +252,12 @@ def prepare(
         "phi0": opts.phi0, "seconds": time.perf_counter() - t0,
         "c_recipe": asdict(c_recipe) if series == "C" else None,
         "material": opts.material.to_dict(), "diameter": opts.diameter, "inertia": inertia, "max_steps": max_steps,
-        "psd": opts.psd.to_dict(),
+        "psd": opts.psd.to_dict(), "gas_given": gas is not None,
     }  # fmt: skip
     return p
+
+
+def _recipe_line(rec) -> str:
+    if not isinstance(rec, dict):
+        return f"{type(rec).__name__} (no jammed-gas record)"
+    return ", ".join(f"{k} {rec.get(k)}" for k in ("base", "n", "pressure", "seed", "mu0", "max_steps"))

@@ -1,7 +1,9 @@
 """The plan of a campaign: every sample's chain of steps, in submission order.
 
 :func:`build_plan` turns a :class:`~beadpack.study.spec.CampaignSpec` into a list of task dicts,
-one per step: per series and sample, the preparation (``L00_prep``), then at each pressure level
+one per step: per series and sample, the preparation (``L00_prep``; A, A0 and C of a sample start from one
+jammed gas, ``L00_gas`` of the first of them, :meth:`~beadpack.study.spec.CampaignSpec.shared_gas`), then at
+each pressure level
 the pressure step (``LNN_pressure``, which needs the previous state) and the level's measurements
 (:meth:`~beadpack.study.spec.CampaignSpec.measurements`, which need only that level's state).  A
 task is JSON-able (it pickles to any worker) and names its record and state files relative to the
@@ -34,6 +36,7 @@ def build_plan(spec: CampaignSpec) -> list[dict]:
     # sample-major: the first sample of every series is submitted before any second one, so an
     # interrupted campaign holds whole samples of every series rather than all samples of a few
     for k, seed in enumerate(spec.seeds, start=1):
+        gas_steps: dict[tuple, tuple[str, str]] = {}  # shared-gas key -> (step id, state) of this sample
         for series in spec.series:
             base = _sample_dir(series, k)
             ctx = {"series": series, "sample": k, "seed": seed, "spec": sd}
@@ -47,7 +50,12 @@ def build_plan(spec: CampaignSpec) -> list[dict]:
                 return sid
 
             p0 = spec.prep_pressure(series)
-            prev = step("prep", 0, [], p0, "prep", None, f"states/{base}/L00_prep.h5")
+            key = spec.shared_gas(series)
+            if key is not None and key not in gas_steps:  # the first series of the group makes the sample's gas
+                gas_state = f"states/{base}/L00_gas.h5"
+                gas_steps[key] = (step("gas", 0, [], p0, "prep", None, gas_state), gas_state)
+            gas_id, gas_state = gas_steps.get(key, (None, None)) if key is not None else (None, None)
+            prev = step("prep", 0, [gas_id] if gas_id else [], p0, "prep", gas_state, f"states/{base}/L00_prep.h5")
             prev_state = f"states/{base}/L00_prep.h5"
             for lev, (P, branch) in enumerate(spec.levels(series), start=1):
                 st = f"states/{base}/L{lev:02d}.h5"

@@ -314,7 +314,7 @@ def _resume_line(spec: CampaignSpec, plan: list[dict], done: set) -> str:
     """
     chains: dict[tuple[str, int], list[dict]] = {}
     for t in plan:
-        if t["kind"] in _STATE_KINDS:
+        if t["kind"] in ("prep", "pressure"):  # a sample's chain; its shared gas step is counted in the steps
             chains.setdefault((t["series"], t["sample"]), []).append(t)
     parts = []
     for s in spec.series:

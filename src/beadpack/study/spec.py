@@ -46,12 +46,13 @@ from beadpack.core.validate import (
     check_seed,
     show,
 )
-from beadpack.protocols.series import SERIES
+from beadpack.protocols.series import SERIES, SHARED_GAS
 
 #: series recipes of the paper (§III), :data:`beadpack.protocols.series.SERIES`
 KNOWN_SERIES = tuple(SERIES)
 PRESETS = ("cycle", "compression")
-_STATE_KINDS = ("prep", "pressure")
+#: step kinds that make a state: a sample's shared jammed gas, its preparation, its pressure levels
+_STATE_KINDS = ("gas", "prep", "pressure")
 #: columns of the tidy table that identify a row
 KEY_COLUMNS = ("series", "variant", "sample", "seed", "level", "branch", "P_target", "n")
 #: most steps a campaign may have (each step is a task dict in memory and a record on disk)
@@ -197,10 +198,25 @@ class CampaignSpec:
                 return prog
         raise CampaignError(f"no stress-path programme makes step kind {kind!r}")
 
+    def shared_gas(self, series: str) -> tuple | None:
+        """The group of series that share a jammed gas with ``series`` in this campaign, as a key, or None.
+
+        With the built-in preparation, A, A0 and C of one seed start from the same jammed gas
+        (:data:`beadpack.protocols.series.SHARED_GAS`) when they are prepared at the same pressure: the plan
+        computes it once per sample, in a ``gas`` step, and their preparations start from it.  None when
+        the series shares it with no other series of the campaign.
+        """
+        if self.protocol.get("prepare") not in (None, DEFAULT_PREPARE) or series not in SHARED_GAS:
+            return None
+        key = (SHARED_GAS[series], self.prep_pressure(series))
+        mates = [s for s in self.series if s in SHARED_GAS and (SHARED_GAS[s], self.prep_pressure(s)) == key]
+        return key if len(mates) > 1 else None
+
     def step_count(self) -> int:
         """Number of steps of the campaign (what :func:`beadpack.study.plan.build_plan` makes)."""
         per_sample = sum(1 + sum(1 + len(self.measurements(s, P, b)) for P, b in self.levels(s)) for s in self.series)
-        return self.samples * per_sample
+        gas = len({self.shared_gas(s) for s in self.series} - {None})
+        return self.samples * (per_sample + gas)
 
 
 def triaxial_kind(programme: dict) -> str:

@@ -67,24 +67,45 @@ def _report_dict(rep: Any) -> dict | None:
     return dict(rep) if isinstance(rep, dict) else {"value": str(rep)}
 
 
-def _prepare(task: dict):
+def _jammed_gas(task: dict):
+    """A sample's shared jammed gas (:func:`beadpack.protocols.series.jammed_gas`, the protocol keys of
+    ``prepare``), from which the preparations of A, A0 and C of that sample start."""
+    from beadpack.protocols.series import jammed_gas
+
+    spec, po = task["spec"], task["spec"]["protocol"]
+    kwargs = protocol_kwargs(po, "prepare")
+    p = jammed_gas(task["series"], spec["n"], task["P_target"], seed=task["seed"], **kwargs)
+    stages = p.meta.get("stages") or []
+    return p, {"method": "beadpack.protocols.series:jammed_gas", "options": kwargs,
+               "report": stages[-1] if stages else None,
+               "steps_total": sum(int(s.get("steps", 0)) for s in stages)}  # fmt: skip
+
+
+def _prepare(task: dict, gas=None):
     """Preparation: ``prepare(series, n, pressure, seed=..., **protocol keys)``, the built-in
-    :func:`beadpack.protocols.series.prepare` or the spec's ``protocol.prepare``."""
+    :func:`beadpack.protocols.series.prepare` (from the sample's jammed ``gas`` when the plan shares one)
+    or the spec's ``protocol.prepare``."""
     from beadpack.engine.state import Packing
 
     spec, po = task["spec"], task["spec"]["protocol"]
     ref = po.get("prepare") or DEFAULT_PREPARE
     prepare = resolve_function(ref)
     kwargs = protocol_kwargs(po, "prepare")
+    if gas is not None:
+        kwargs = {**kwargs, "gas": gas}
     p = prepare(task["series"], spec["n"], task["P_target"], seed=task["seed"], **kwargs)
+    kwargs.pop("gas", None)
+    gas_stages = len(gas.meta.get("stages") or []) if gas is not None else 0
     if not isinstance(p, Packing):
         raise CampaignError(f"protocol.prepare = {ref!r} returned a {type(p).__name__}, not a Packing")
     stages = p.meta.get("stages") or []
     p.meta["series"] = task["series"]
+    own = stages[gas_stages:]  # the stages of the shared gas are counted in its own step
     return p, {
         "method": ref, "options": kwargs, "parameters": p.meta.get("prepare"),
         # the last stage's report (StageReport.to_dict, as the protocols log it) and the cost of all stages
-        "report": stages[-1] if stages else None, "steps_total": sum(int(s.get("steps", 0)) for s in stages),
+        "report": stages[-1] if stages else None, "steps_total": sum(int(s.get("steps", 0)) for s in own),
+        "gas": task["state_in"],
     }  # fmt: skip
 
 
@@ -195,8 +216,11 @@ def _execute_step(task: dict, out_dir: Path) -> dict:
     kind = task["kind"]
     rec: dict[str, Any] = {k: task[k] for k in ("id", "kind", "series", "sample", "seed", "level", "P_target")}
     rec["branch"] = task["branch"]
-    if kind == "prep":
-        p, info = _prepare(task)
+    if kind == "gas":
+        p, info = _jammed_gas(task)
+        rec.update(info)
+    elif kind == "prep":
+        p, info = _prepare(task, load_packing(out_dir / task["state_in"]) if task["state_in"] else None)
         rec.update(info)
     else:
         p = load_packing(out_dir / task["state_in"])
