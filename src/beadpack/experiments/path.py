@@ -31,6 +31,7 @@ import math
 import time
 from collections import deque
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -580,6 +581,21 @@ def _finished(out, spec_ok: bool) -> list[dict]:
     return done
 
 
+def _file_sha256(path) -> str:
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _same_source(old: dict | None, new: dict) -> dict | None:
+    """``old`` with ``new``'s source path when both name a source file of the same content (the folders were
+    moved, as a campaign resumed from an archive elsewhere), so that the finished stops stand; else ``old``."""
+    if (isinstance(old, dict) and old.get("source_sha256") == new["source_sha256"]
+            and old.get("source") != new["source"]):  # fmt: skip
+        return {**old, "source": new["source"]}
+    return old
+
+
 def _extends(old: dict | None, new: dict) -> bool:
     """``new`` is ``old`` with more stops after the old ones (same source, same options): its finished stops stand."""
     try:
@@ -610,7 +626,6 @@ def run_path(state_path, out_dir, options: PathOptions | None = None, *, force: 
     stops of another run is refused unless ``force`` (it then starts over).  Everything is checked
     before anything is written.  Returns the rows of ``path.csv`` (dicts, as read back).
     """
-    from pathlib import Path
 
     import pandas as pd
 
@@ -626,12 +641,13 @@ def run_path(state_path, out_dir, options: PathOptions | None = None, *, force: 
     source = load_packing(state_path)
     out = check_output_path(out_dir, kind="dir", resume=True, force=force, name="output")
     path = _Path(opts, source)
-    spec = {"source": str(Path(state_path).resolve()), "options": opts.to_dict()}
+    spec = {"source": str(Path(state_path).resolve()), "source_sha256": _file_sha256(state_path),
+            "options": opts.to_dict()}  # fmt: skip
     spec_file = out / SPEC_NAME
     rows: list[dict] = []
     start_over = False
     if out.is_dir():
-        old = _read_json(spec_file) if spec_file.exists() else None
+        old = _same_source(_read_json(spec_file) if spec_file.exists() else None, spec)
         rows = _finished(out, old == spec or _extends(old, spec))
         if old is None and any(f for f in out.iterdir() if ".tmp-" not in f.name):
             if not force:

@@ -144,7 +144,6 @@ def _measure(p, task: dict, out_dir: Path) -> dict:
         # the level's state is only read; run_path resumes in its folder after the last finished stop
         folder = out_dir / path_folder(task)
         folder.parent.mkdir(parents=True, exist_ok=True)  # run_path makes the folder, not its parents
-        _follow_moved_campaign(folder, out_dir / task["state_in"], task["state_in"])
         run_path(out_dir / task["state_in"], folder, PathOptions(**prog["options"]))
         return path_result(out_dir, task)
     raise CampaignError(f"unknown step kind {kind!r}")  # pragma: no cover
@@ -154,28 +153,6 @@ def path_folder(task: dict) -> str:
     """The folder of a stress-path step, relative to the output folder: ``paths/NAME/SERIES_sNN_LNN``."""
     name = task["kind"].removeprefix("path_")
     return f"paths/{name}/{task['series']}_s{task['sample']:02d}_L{task['level']:02d}"
-
-
-def _follow_moved_campaign(folder: Path, state: Path, rel: str) -> None:
-    """Point the ``path.json`` of a campaign that moved (an archive resumed elsewhere) at the level's state in
-    the new folder, so that ``run_path`` resumes its finished stops instead of refusing them as another path's.
-
-    Only a source that names the same campaign-relative state (``states/SERIES/sNN/LNN.h5``) is changed; the
-    options are left for ``run_path`` to compare.
-    """
-    import json
-
-    from beadpack.experiments.path import SPEC_NAME
-    from beadpack.io.atomic import atomic_write_json
-
-    f = folder / SPEC_NAME
-    try:
-        old = json.loads(f.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return
-    src, new = old.get("source") if isinstance(old, dict) else None, str(state.resolve())
-    if isinstance(src, str) and src != new and Path(src).as_posix().endswith("/" + rel):
-        atomic_write_json(f, {**old, "source": new})
 
 
 def path_result(out_dir: Path, task: dict) -> dict:
