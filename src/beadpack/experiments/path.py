@@ -590,9 +590,15 @@ def _file_sha256(path) -> str:
 def _same_source(old: dict | None, new: dict) -> dict | None:
     """``old`` with ``new``'s source path when both name a source file of the same content (the folders were
     moved, as a campaign resumed from an archive elsewhere), so that the finished stops stand; else ``old``."""
-    if (isinstance(old, dict) and old.get("source_sha256") == new["source_sha256"]
-            and old.get("source") != new["source"]):  # fmt: skip
+    if not isinstance(old, dict) or old.get("source") == new["source"]:
+        return old
+    if old.get("source_sha256") == new["source_sha256"]:
         return {**old, "source": new["source"]}
+    if "source_sha256" not in old and isinstance(old.get("source"), str):
+        # a path.json written before the hash was recorded: the same campaign state (states/SERIES/sNN/LNN.h5)
+        tail = Path(old["source"]).parts[-4:]
+        if len(tail) == 4 and tail[0] == "states" and tail == Path(new["source"]).parts[-4:]:
+            return {**old, "source": new["source"], "source_sha256": new["source_sha256"]}
     return old
 
 
