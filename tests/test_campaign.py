@@ -813,3 +813,41 @@ def test_campaign_with_a_shared_gas_equals_own_preparations(tmp_path):
         compress_to(ref, 2e4)
         got = load_packing(out / "states" / s / "s01" / "L01.h5")
         assert np.array_equal(got.pos, ref.pos) and np.array_equal(got.L, ref.L), s
+
+
+def test_killed_gas_step_continues_from_its_partial_state(tmp_path, monkeypatch):
+    """The campaign's gas step saves partial states; killed after one, the rerun continues from it and the
+    campaign ends with the states of an uninterrupted run; the finished step leaves no partial state."""
+    from beadpack.io.hdf5 import load_packing
+    from beadpack.protocols import series as series_module
+    from beadpack.protocols.series import prepare
+
+    monkeypatch.setattr(steps_module, "PARTIAL_SECONDS", 0.0)
+    real = series_module.jammed_gas
+    seen = []
+
+    def dying(*args, snapshot=None, **kw):
+        def snap(q):
+            snapshot(q)
+            seen.append(q.meta["jammed_gas_partial"]["steps"])
+            if len(seen) == 2:
+                raise _Killed()
+
+        return real(*args, snapshot=snap if kw.get("resume") is None else snapshot, **kw)
+
+    spec = tmp_path / "s.toml"
+    spec.write_text(f'n = 48\nsamples = 1\nseeds = [2]\nseries = ["A", "A0"]\noutput = "{tmp_path / "out"}"\n'
+                    '[pressure]\nlevels = [1e4]\n[measure]\nanalyse = false\nmoduli = false\n')
+    monkeypatch.setattr(series_module, "jammed_gas", dying)
+    with pytest.raises(_Killed):
+        run_campaign(spec, workers=0, progress=False)
+    out = tmp_path / "out"
+    part = out / "partial" / "A" / "s01" / "L00_gas.h5"
+    assert part.is_file() and load_packing(part).meta["jammed_gas_partial"]["steps"] == seen[-1]
+    run_campaign(spec, workers=0, progress=False)
+    rec = json.loads((out / "steps" / "A" / "s01" / "L00_gas.json").read_text())
+    assert rec["continued_from"] is True and not part.exists()
+    for s in ("A", "A0"):
+        ref = prepare(s, 48, 1e4, seed=2)
+        got = load_packing(out / "states" / s / "s01" / "L00_prep.h5")
+        assert np.array_equal(got.pos, ref.pos) and np.array_equal(got.L, ref.L), s

@@ -239,3 +239,35 @@ def test_shared_jammed_gas_gives_the_same_states_bit_for_bit(tmp_path):
         prepare("D", n, seed=seed, gas=loaded)
     with pytest.raises(ParameterError, match="only A, A0, C"):
         jammed_gas("B", n, seed=seed)
+
+
+def test_jammed_gas_continues_from_a_snapshot_bit_for_bit(tmp_path):
+    """The long gas compression, killed after a snapshot and continued from the saved state, ends in the
+    uninterrupted run's state, with the whole stage's step count; a snapshot of another recipe is refused."""
+    from beadpack.io.hdf5 import load_packing, save_packing
+    from beadpack.protocols.series import jammed_gas
+
+    class Killed(BaseException):
+        pass
+
+    n, seed = 128, 4
+    ref = jammed_gas("A", n, seed=seed)
+    calls = []
+
+    def snap(q):
+        calls.append(q.meta["jammed_gas_partial"]["steps"])
+        save_packing(q, tmp_path / "part.h5")
+        if len(calls) == 3:
+            raise Killed
+
+    with pytest.raises(Killed):
+        jammed_gas("A", n, seed=seed, snapshot=snap)
+    part = load_packing(tmp_path / "part.h5")
+    assert part.meta["jammed_gas_partial"]["steps"] == calls[-1] > 0
+    p = jammed_gas("A", n, seed=seed, resume=part)
+    for name in ("pos", "vel", "L", "tangential"):
+        assert np.array_equal(getattr(p, name), getattr(ref, name)), name
+    assert p.step == ref.step and p.law == ref.law and p.meta["jammed_gas"] == ref.meta["jammed_gas"]
+    assert p.meta["stages"][-1]["steps"] == ref.meta["stages"][-1]["steps"]
+    with pytest.raises(ParameterError, match="resume = a partial gas of .*seed 4.*not of this one.*seed 5"):
+        jammed_gas("A", n, seed=5, resume=part)

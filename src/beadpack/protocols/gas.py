@@ -170,6 +170,8 @@ def jam(
     final_cundall: float | None = None,
     final_inertia: float = QUASISTATIC_INERTIA,
     gas_zeta: float | None = None,
+    snapshot=None,
+    done_before: int = 0,
 ) -> StageReport:
     """Compress the granular gas ``p`` (in place) isotropically to ``pressure``, until equilibrium.
 
@@ -185,6 +187,10 @@ def jam(
     ``cundall`` (the paper's dynamics when 0), stage 2 with ``final_cundall`` (None: ``cundall``).
     ``gas_zeta`` (None: the law's) is the normal damping of stage 1 only.  ``max_steps`` is the
     budget of each stage.  Returns the report of the stages together.
+
+    ``snapshot(p, steps)`` is called during stage 1 with states to continue it from
+    (:func:`~beadpack.protocols.stages.equilibrate`); ``done_before`` > 0 continues stage 1 from such a
+    state ``p`` (its law already the gas's: ``gas_zeta`` is then not applied again).
     """
     check_range("pressure", pressure, 0.0, math.inf, low_open=True)
     check_range("inertia", inertia, 0.0, math.inf, low_open=True)
@@ -199,14 +205,14 @@ def jam(
         minimize = mu == 0.0
     if minimize and mu != 0.0:
         raise ParameterError(f"minimize = True needs mu = 0, not {mu}: friction has no energy function")
-    law = p.law
+    law = p.law if not done_before else ContactLaw(mu=mu)  # a continued gas carries the gas's law
     if gas_zeta is not None:
         check_range("gas_zeta", gas_zeta, 0.0, math.inf)
         p.law = ContactLaw(mu=mu, zeta=gas_zeta)
     loose = EquilibriumCriteria().scaled(pre_factor)
     rep0 = equilibrate(
         p, CellControl.isotropic(pressure, inertia=inertia), name=f"compress gas mu={mu}", cundall=cundall,
-        max_steps=max_steps, criteria=loose,
+        max_steps=max_steps, criteria=loose, snapshot=snapshot, done_before=done_before,
     )  # fmt: skip
     p.law = law  # the equilibrium states use the model's own damping
     if not final:

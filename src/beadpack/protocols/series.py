@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 from beadpack.core.errors import ParameterError
@@ -16,9 +17,10 @@ from beadpack.core.material import DEFAULT_DIAMETER, GLASS, Material
 from beadpack.core.psd import MONO, PSD, as_psd
 from beadpack.core.validate import check_grain_count, check_int, check_range
 from beadpack.engine.cell import CellControl
+from beadpack.engine.contact_law import ContactLaw
 from beadpack.engine.state import Packing
 from beadpack.protocols.compression import set_friction
-from beadpack.protocols.gas import compress_gas, gas_velocity
+from beadpack.protocols.gas import compress_gas, gas_velocity, granular_gas, jam
 from beadpack.protocols.sliding import release_sliding
 from beadpack.protocols.stages import (
     FAST_CUNDALL,
@@ -157,21 +159,48 @@ def jammed_gas(
     *,
     seed: int = 0,
     options: PrepareOptions | None = None,
+    snapshot: Callable[[Packing], None] | None = None,
+    resume: Packing | None = None,
     **fields,
 ) -> Packing:
     """Stage 1 of :func:`prepare` for a series of :data:`SHARED_GAS`: its gas compressed until jammed.  A MAKE step.
 
     ``prepare(s, ..., gas=jammed_gas(s, ...))`` gives the state that ``prepare(s, ...)`` gives, bit for bit, for
     every ``s`` that shares the gas (A, A0, C); the recipe is recorded in ``meta["jammed_gas"]`` and checked there.
+
+    The compression is long (1.7 M steps at n = 4000), so it can be continued: ``snapshot(q)`` is called now and
+    then with a partial state (its progress in ``q.meta["jammed_gas_partial"]``); ``resume=q`` continues from
+    one and ends in the state of the uninterrupted run, bit for bit.  A partial state of another recipe is
+    refused.
     """
     opts = _options(options, fields)
     if series not in SHARED_GAS:
         raise ParameterError(f"series = {series!r}: only {', '.join(SHARED_GAS)} start from a shared jammed gas")
     rec = _gas_recipe(series, n, pressure, seed, opts)
-    p = compress_gas(rec["n"], rec["pressure"], seed=seed, mu=rec["mu0"], material=opts.material,
-                     diameter=opts.diameter, phi0=opts.phi0, velocity=gas_velocity(rec["gas_velocity"], opts.material),
-                     inertia=rec["gas_inertia"], cundall=opts.gas_cundall, max_steps=opts.max_steps,
-                     gas_zeta=rec["gas_zeta"], final=False, psd=opts.psd)  # fmt: skip
+    if resume is None:
+        p = granular_gas(rec["n"], opts.phi0, seed=seed, diameter=opts.diameter, material=opts.material,
+                         law=ContactLaw(mu=rec["mu0"]), velocity=gas_velocity(rec["gas_velocity"], opts.material),
+                         psd=opts.psd)  # fmt: skip
+        done = 0
+    else:
+        part = resume.meta.get("jammed_gas_partial") if isinstance(resume, Packing) else None
+        if not isinstance(part, dict) or {k: v for k, v in part.items() if k != "steps"} != rec:
+            raise ParameterError(f"resume = a partial gas of {_recipe_line(part)}, not of this one "
+                                 f"({_recipe_line(rec)})")  # fmt: skip
+        p = resume.copy()
+        del p.meta["jammed_gas_partial"]
+        done = int(part["steps"])
+
+    def _snap(q: Packing, steps: int) -> None:
+        q.meta["jammed_gas_partial"] = {**rec, "steps": int(steps)}
+        try:
+            snapshot(q)
+        finally:
+            del q.meta["jammed_gas_partial"]
+
+    jam(p, rec["pressure"], inertia=rec["gas_inertia"], cundall=opts.gas_cundall, max_steps=opts.max_steps,
+        gas_zeta=rec["gas_zeta"], final=False, snapshot=_snap if snapshot is not None else None,
+        done_before=done)  # fmt: skip
     p.meta["jammed_gas"] = rec
     return p
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
 from beadpack.engine.cell import CellControl
@@ -78,25 +79,34 @@ def equilibrate(
     equilibrium_every: int = 500,
     criteria: EquilibriumCriteria | None = None,
     min_steps: int = 0,
+    snapshot: Callable[[Packing, int], None] | None = None,
+    done_before: int = 0,
 ) -> StageReport:
     """Run ``p`` (in place) under ``control`` until the equilibrium criteria hold (after at least ``min_steps``).
 
     The criteria are measured every ``equilibrium_every`` steps; progress is logged at INFO level
-    every :data:`PROGRESS_SECONDS`.
+    every :data:`PROGRESS_SECONDS`.  ``snapshot(p, steps)``, if given, is called after each measurement
+    whose criteria fail, with the stage's steps so far: a state to continue the stage from.  A stage
+    continued from such a state (``done_before`` = its steps, ``max_steps`` the whole stage's budget) takes
+    the path of the uninterrupted one, step for step, and reports the whole stage's steps.
     """
     sim = Simulation(p, control, cundall=cundall, criteria=criteria)
     t0 = time.perf_counter()
     last = [t0]
+    start = p.step - done_before
 
     def progress(s: Simulation) -> None:
         if logger.isEnabledFor(logging.INFO) and time.perf_counter() - last[0] > PROGRESS_SECONDS:
             last[0] = time.perf_counter()
             eq = s.last_equilibrium
             logger.info("[%s] step %d: Φ = %.4f, P = %.4g Pa, %s", name, s.p.step, s.p.phi, eq.pressure, eq)
+        if snapshot is not None and not s.last_equilibrium.ok:
+            snapshot(s.p, s.p.step - start)
 
-    r = sim.relax(max_steps, equilibrium_every=equilibrium_every, callback=progress, min_steps=min_steps)
+    r = sim.relax(max(max_steps - done_before, 0), equilibrium_every=equilibrium_every, callback=progress,
+                  min_steps=max(min_steps - done_before, 0))  # fmt: skip
     rep = StageReport(
-        name, r.steps, time.perf_counter() - t0, r.converged, r.inertia_max,
+        name, done_before + r.steps, time.perf_counter() - t0, r.converged, r.inertia_max,
         r.equilibrium.to_dict() if r.equilibrium else None,
     )  # fmt: skip
     _log_stage(p, rep)

@@ -67,17 +67,42 @@ def _report_dict(rep: Any) -> dict | None:
     return dict(rep) if isinstance(rep, dict) else {"value": str(rep)}
 
 
-def _jammed_gas(task: dict):
+#: seconds between two partial states of a long step (the gas compression): what a kill loses at most
+PARTIAL_SECONDS = 300.0
+
+
+def partial_path(task: dict) -> str:
+    """Where a long step keeps its partial state, relative to the output folder: ``partial/SERIES/sNN/...h5``."""
+    return f"partial/{task['id']}.h5"
+
+
+def _jammed_gas(task: dict, out_dir: Path):
     """A sample's shared jammed gas (:func:`beadpack.protocols.series.jammed_gas`, the protocol keys of
-    ``prepare``), from which the preparations of A, A0 and C of that sample start."""
+    ``prepare``), from which the preparations of A, A0 and C of that sample start.
+
+    Every :data:`PARTIAL_SECONDS` the compression saves a partial state (:func:`partial_path`, atomic); a
+    rerun of a killed step continues from it, to the same state bit for bit, and the finished step
+    removes it."""
+    from beadpack.io.hdf5 import load_packing, save_packing
     from beadpack.protocols.series import jammed_gas
 
     spec, po = task["spec"], task["spec"]["protocol"]
     kwargs = protocol_kwargs(po, "prepare")
-    p = jammed_gas(task["series"], spec["n"], task["P_target"], seed=task["seed"], **kwargs)
+    part = out_dir / partial_path(task)
+    resume = load_packing(part) if part.is_file() else None
+    last = [time.perf_counter()]
+
+    def snapshot(q) -> None:
+        if time.perf_counter() - last[0] >= PARTIAL_SECONDS:
+            part.parent.mkdir(parents=True, exist_ok=True)
+            save_packing(q, part)
+            last[0] = time.perf_counter()
+
+    p = jammed_gas(task["series"], spec["n"], task["P_target"], seed=task["seed"], snapshot=snapshot,
+                   resume=resume, **kwargs)  # fmt: skip
     stages = p.meta.get("stages") or []
     return p, {"method": "beadpack.protocols.series:jammed_gas", "options": kwargs,
-               "report": stages[-1] if stages else None,
+               "report": stages[-1] if stages else None, "continued_from": resume is not None,
                "steps_total": sum(int(s.get("steps", 0)) for s in stages)}  # fmt: skip
 
 
@@ -194,7 +219,7 @@ def _execute_step(task: dict, out_dir: Path) -> dict:
     rec: dict[str, Any] = {k: task[k] for k in ("id", "kind", "series", "sample", "seed", "level", "P_target")}
     rec["branch"] = task["branch"]
     if kind == "gas":
-        p, info = _jammed_gas(task)
+        p, info = _jammed_gas(task, out_dir)
         rec.update(info)
     elif kind == "prep":
         p, info = _prepare(task, load_packing(out_dir / task["state_in"]) if task["state_in"] else None)
@@ -255,4 +280,5 @@ def _run_step(task: dict, out_dir: str) -> dict:
     path = out / task["record"]
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_json(path, rec)
+    (out / partial_path(task)).unlink(missing_ok=True)  # the step is done: its partial state is spent
     return rec
