@@ -3,7 +3,9 @@
 Prepares ``--samples`` samples of each requested series at ``--n`` grains by the
 paper's protocols (beadpack.protocols.prepare), reports wall time, time steps
 and the state variables (mean ± s.d. over samples) beside the paper's targets,
-and saves every state under ``--out``.  ``--compare`` also prepares the same
+and saves every state under ``--out``, with B and G of the stiffness matrix.  ``--gas-finish both`` prepares
+each seed with the frictionless gas finished by MD (the default recipe) and by the minimiser
+(``PrepareOptions.gas_finish``), for the validation of issue #17.  ``--compare`` also prepares the same
 seeds with the paper-faithful dynamics (viscous damping only) and prints both
 statistics side by side.
 
@@ -19,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from beadpack.elastic.moduli import moduli
 from beadpack.io.hdf5 import save_packing
 from beadpack.protocols.series import prepare
 from beadpack.structure.microstructure import analyse
@@ -34,26 +37,29 @@ TARGETS = {
 KEYS = ("phi", "z", "z_star", "x0", "x2", "H_per_dof", "Q6")
 
 
-def run_one(series, n, seed, pressure, cundall, out):
+def run_one(series, n, seed, pressure, cundall, out, gas_finish="md"):
     t0 = time.perf_counter()
-    p = prepare(series, n, pressure, seed=seed, cundall=cundall)
+    p = prepare(series, n, pressure, seed=seed, cundall=cundall, gas_finish=gas_finish)
     wall = time.perf_counter() - t0
     rec = analyse(p, series=series)
     steps = sum(s["steps"] for s in p.meta["stages"])
     imax = max(s["inertia_max"] for s in p.meta["stages"])
     conv = all(s["converged"] for s in p.meta["stages"] if "agitation" not in s["name"])
-    tag = "faithful" if cundall == 0 else "fast"
+    tag = ("faithful" if cundall == 0 else "fast") + ("" if gas_finish == "md" else f"-{gas_finish}")
     if out:
         save_packing(p, Path(out) / f"{series}_{n}_{seed}_{tag}.h5")
-    row = {"series": series, "seed": seed, "mode": tag, "seconds": wall, "steps": steps, "inertia_max": imax,
+    row = {"series": series, "seed": seed, "mode": tag, "seconds": wall, "steps": steps,
+           "inertia_max": imax,
            "converged": conv, **{k: rec[k] for k in KEYS}, "pressure": rec["pressure"]}  # fmt: skip
+    m = moduli(p)
+    row["B"], row["G"] = m.B, m.G
     print(json.dumps(row), flush=True)
     return row
 
 
 def summarise(rows):
     out = {}
-    for k in KEYS + ("seconds", "steps"):
+    for k in KEYS + ("B", "G", "seconds", "steps"):
         v = np.array([r[k] for r in rows if r[k] is not None], dtype=float)
         out[k] = (float(v.mean()), float(v.std(ddof=1)) if v.size > 1 else 0.0)
     return out
@@ -68,15 +74,22 @@ def main() -> None:
     ap.add_argument("--pressure", type=float, default=None, help="override the series' preparation pressure")
     ap.add_argument("--compare", action="store_true", help="also run the paper-faithful path")
     ap.add_argument("--out", default="results/prepare")
+    ap.add_argument("--gas-finish", choices=["md", "minimise", "both"], default="md",
+                    help="how a frictionless gas ends (PrepareOptions.gas_finish); both: each seed both ways")
     args = ap.parse_args()
     Path(args.out).mkdir(parents=True, exist_ok=True)
     from beadpack.protocols.stages import FAST_CUNDALL
 
     table = {}
     for s in args.series:
+        finishes = ["md", "minimise"] if args.gas_finish == "both" else [args.gas_finish]
+        if s not in ("A", "A0", "C"):  # gas_finish applies to the frictionless gases only
+            finishes = ["md"]
         for mode, cund in [("fast", FAST_CUNDALL)] + ([("faithful", 0.0)] if args.compare else []):
-            rows = [run_one(s, args.n, args.seed0 + k, args.pressure, cund, args.out) for k in range(args.samples)]
-            table[(s, mode)] = summarise(rows)
+            for fin in finishes:
+                rows = [run_one(s, args.n, args.seed0 + k, args.pressure, cund, args.out, fin)
+                        for k in range(args.samples)]  # fmt: skip
+                table[(s, mode if fin == "md" else f"{mode}-{fin}")] = summarise(rows)
     print()
     print(f"n = {args.n}, {args.samples} samples per series (mean ± s.d.)")
     for (s, mode), st in table.items():

@@ -851,3 +851,15 @@ def test_killed_gas_step_continues_from_its_partial_state(tmp_path, monkeypatch)
         ref = prepare(s, 48, 1e4, seed=2)
         got = load_packing(out / "states" / s / "s01" / "L00_prep.h5")
         assert np.array_equal(got.pos, ref.pos) and np.array_equal(got.L, ref.L), s
+
+
+def test_protocol_gas_finish_is_checked_and_hashed_only_when_set():
+    from beadpack.study.spec import spec_hash
+
+    base = {"n": 32, "samples": 1, "series": ["A"], "pressure": {"levels": [1e4]}}
+    with pytest.raises(SpecError, match="protocol.gas_finish = 'fast' must be one of 'md', 'minimise'"):
+        parse_spec({**base, "protocol": {"gas_finish": "fast"}})
+    plain, md = parse_spec(base), parse_spec({**base, "protocol": {"gas_finish": "md"}})
+    fast = parse_spec({**base, "protocol": {"gas_finish": "minimise"}})
+    assert spec_hash(plain) != spec_hash(fast) and spec_hash(md) != spec_hash(fast)
+    assert protocol_kwargs(fast.protocol, "prepare") == {"gas_finish": "minimise"}

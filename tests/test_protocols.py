@@ -271,3 +271,28 @@ def test_jammed_gas_continues_from_a_snapshot_bit_for_bit(tmp_path):
     assert p.meta["stages"][-1]["steps"] == ref.meta["stages"][-1]["steps"]
     with pytest.raises(ParameterError, match="resume = a partial gas of .*seed 4.*not of this one.*seed 5"):
         jammed_gas("A", n, seed=5, resume=part)
+
+
+def test_gas_finish_minimise_hands_a_jammed_gas_to_the_minimiser():
+    """gas_finish = "minimise": the frictionless gas stops MD once jammed (criteria within JAM_FACTOR and Φ
+    stationary), and the minimiser leaves it in full equilibrium at the target pressure; the recipe records it,
+    so a shared gas of the other recipe is refused; a frictional gas cannot take it."""
+    from beadpack.engine.cell import CellControl
+    from beadpack.engine.equilibrium import equilibrium_report
+    from beadpack.protocols.gas import granular_gas, jam
+    from beadpack.protocols.series import PrepareOptions, jammed_gas, prepare
+    from beadpack.protocols.stages import JAM_PHI_TOL
+
+    gas = jammed_gas("A", 128, seed=4, gas_finish="minimise")
+    stage, mini = gas.meta["stages"][-2:]
+    assert stage["name"].startswith("compress gas") and stage["converged"] and mini["name"] == "enthalpy minimisation"
+    assert equilibrium_report(gas, CellControl.isotropic(1e4)).ok
+    assert gas.meta["jammed_gas"]["gas_finish"] == "minimise" and JAM_PHI_TOL < 1e-3
+    p = prepare("A", 128, seed=4, gas=gas, gas_finish="minimise")
+    assert p.meta["prepare"]["gas_finish"] == "minimise" and 0.60 < p.phi < 0.66
+    with pytest.raises(ParameterError, match="gas = the jammed gas of"):
+        prepare("A", 128, seed=4, gas=gas)  # the default recipe is another one
+    with pytest.raises(ParameterError, match="gas_finish = 'fast'"):
+        PrepareOptions(gas_finish="fast")
+    with pytest.raises(ParameterError, match="needs a frictionless gas"):
+        jam(granular_gas(50, 0.4, seed=1, law=ContactLaw(mu=0.3)), 1e4, gas_finish="minimise")

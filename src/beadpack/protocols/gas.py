@@ -8,17 +8,19 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 
 import numpy as np
 
 from beadpack.core.errors import ParameterError
 from beadpack.core.material import DEFAULT_DIAMETER, GLASS, Material
 from beadpack.core.psd import PSD, as_psd
-from beadpack.core.validate import check_grain_count, check_int, check_range
+from beadpack.core.validate import check_choice, check_grain_count, check_int, check_range
 from beadpack.engine.cell import CellControl
 from beadpack.engine.contact_law import ContactLaw
 from beadpack.engine.equilibrium import EquilibriumCriteria
 from beadpack.engine.geometry import minimum_image, pair_sums
+from beadpack.engine.minimize import minimize_enthalpy
 from beadpack.engine.neighbours import build_pairs
 from beadpack.engine.state import Packing
 from beadpack.protocols.stages import (
@@ -29,7 +31,9 @@ from beadpack.protocols.stages import (
     LOOSE_FACTOR,
     QUASISTATIC_INERTIA,
     StageReport,
+    _log_stage,
     _minimise_and_check,
+    compress_until_jammed,
     equilibrate,
 )
 
@@ -58,6 +62,9 @@ def spatial_order(pos: np.ndarray, L: np.ndarray, width: float) -> np.ndarray:
     c = np.floor(pos / L * nc).astype(np.int64) % nc
     return np.argsort((c[:, 0] * nc[1] + c[:, 1]) * nc[2] + c[:, 2], kind="stable")
 
+
+#: how the gas stage of a frictionless gas ends (:func:`jam`)
+GAS_FINISHES = ("md", "minimise")
 
 #: solid fractions a compressed gas reaches: at least that of random close packing of equal spheres
 #: (polydisperse random packings are denser), at most that of FCC (a safe bound up to a size ratio of 10)
@@ -172,6 +179,7 @@ def jam(
     gas_zeta: float | None = None,
     snapshot=None,
     done_before: int = 0,
+    gas_finish: str = "md",
 ) -> StageReport:
     """Compress the granular gas ``p`` (in place) isotropically to ``pressure``, until equilibrium.
 
@@ -191,6 +199,12 @@ def jam(
     ``snapshot(p, steps)`` is called during stage 1 with states to continue it from
     (:func:`~beadpack.protocols.stages.equilibrate`); ``done_before`` > 0 continues stage 1 from such a
     state ``p`` (its law already the gas's: ``gas_zeta`` is then not applied again).
+
+    ``gas_finish = "minimise"`` (frictionless gases only) ends stage 1 once the gas is jammed
+    (:func:`~beadpack.protocols.stages.compress_until_jammed`) and lets the enthalpy minimiser take it to
+    equilibrium, also when ``final = False``: past jamming the network only creeps under MD (A, n = 1000:
+    446 500 → 266 500 steps, seed 1; the validation is in docs/protocols.md).  The default, ``"md"``, is the
+    recipe of the paper's campaigns.
     """
     check_range("pressure", pressure, 0.0, math.inf, low_open=True)
     check_range("inertia", inertia, 0.0, math.inf, low_open=True)
@@ -200,7 +214,10 @@ def jam(
         check_range("final_cundall", final_cundall, 0.0, 1.0, high_open=True)
     check_range("pre_factor", pre_factor, 1.0, math.inf)
     max_steps = check_int("max_steps", max_steps, 1)
+    check_choice("gas_finish", gas_finish, GAS_FINISHES)
     mu = p.law.mu
+    if gas_finish == "minimise" and mu != 0.0:
+        raise ParameterError(f"gas_finish = 'minimise' needs a frictionless gas (mu = 0), not mu = {mu}")
     if minimize is None:
         minimize = mu == 0.0
     if minimize and mu != 0.0:
@@ -210,11 +227,21 @@ def jam(
         check_range("gas_zeta", gas_zeta, 0.0, math.inf)
         p.law = ContactLaw(mu=mu, zeta=gas_zeta)
     loose = EquilibriumCriteria().scaled(pre_factor)
-    rep0 = equilibrate(
-        p, CellControl.isotropic(pressure, inertia=inertia), name=f"compress gas mu={mu}", cundall=cundall,
-        max_steps=max_steps, criteria=loose, snapshot=snapshot, done_before=done_before,
-    )  # fmt: skip
+    gas_ctl = CellControl.isotropic(pressure, inertia=inertia)
+    if gas_finish == "minimise":
+        rep0 = compress_until_jammed(p, gas_ctl, name=f"compress gas mu={mu}", cundall=cundall, max_steps=max_steps,
+                                     snapshot=snapshot, done_before=done_before)  # fmt: skip
+    else:
+        rep0 = equilibrate(p, gas_ctl, name=f"compress gas mu={mu}", cundall=cundall, max_steps=max_steps,
+                           criteria=loose, snapshot=snapshot, done_before=done_before)  # fmt: skip
     p.law = law  # the equilibrium states use the model's own damping
+    if gas_finish == "minimise" and not final:  # the network is formed: its enthalpy minimum, friction follows
+        t1 = time.perf_counter()
+        info = minimize_enthalpy(p, pressure)
+        rep_m = StageReport("enthalpy minimisation", info.evaluations, time.perf_counter() - t1, info.success, 0.0,
+                            info.to_dict())  # fmt: skip
+        _log_stage(p, rep_m)
+        return rep0.then(rep_m)
     if not final:
         return rep0
     ctl = CellControl.isotropic(pressure, inertia=final_inertia)

@@ -15,12 +15,12 @@ from dataclasses import asdict, dataclass, field
 from beadpack.core.errors import ParameterError
 from beadpack.core.material import DEFAULT_DIAMETER, GLASS, Material
 from beadpack.core.psd import MONO, PSD, as_psd
-from beadpack.core.validate import check_grain_count, check_int, check_range
+from beadpack.core.validate import check_choice, check_grain_count, check_int, check_range
 from beadpack.engine.cell import CellControl
 from beadpack.engine.contact_law import ContactLaw
 from beadpack.engine.state import Packing
 from beadpack.protocols.compression import set_friction
-from beadpack.protocols.gas import compress_gas, gas_velocity, granular_gas, jam
+from beadpack.protocols.gas import GAS_FINISHES, compress_gas, gas_velocity, granular_gas, jam
 from beadpack.protocols.sliding import release_sliding
 from beadpack.protocols.stages import (
     FAST_CUNDALL,
@@ -75,7 +75,10 @@ class PrepareOptions:
     ``max_steps``: step budget of each equilibration stage.  ``phi0``: solid fraction of the gas.
     The gas stage: ``gas_cundall`` (0: the paper's dynamics), and ``gas_inertia``, ``gas_zeta``,
     ``gas_velocity`` (None: the series' ``SERIES[s]["gas"]``): its inertia number, normal damping and
-    r.m.s. velocity in units of √(P_v/ρ), P_v = 1 Pa.  ``c_recipe``: C's vibration (None: :class:`CRecipe`).
+    r.m.s. velocity in units of √(P_v/ρ), P_v = 1 Pa.  ``gas_finish``: ``"md"`` (the default, the recipe of
+    the paper's campaigns) or ``"minimise"``: a frictionless gas (A, A0, C) goes to the enthalpy minimiser
+    once it is jammed instead of creeping to equilibrium under MD (:func:`~beadpack.protocols.gas.jam`).
+    ``c_recipe``: C's vibration (None: :class:`CRecipe`).
     """
 
     material: Material = GLASS
@@ -88,6 +91,7 @@ class PrepareOptions:
     gas_inertia: float | None = None
     gas_zeta: float | None = None
     gas_velocity: float | None = None
+    gas_finish: str = "md"
     c_recipe: CRecipe | None = None
     psd: PSD = field(default=MONO)
 
@@ -107,6 +111,7 @@ class PrepareOptions:
             check_range("gas_zeta", self.gas_zeta, 0.0, math.inf)
         if self.gas_velocity is not None:
             check_range("gas_velocity", self.gas_velocity, 0.0, math.inf)
+        check_choice("gas_finish", self.gas_finish, GAS_FINISHES)
         if self.c_recipe is not None and not isinstance(self.c_recipe, CRecipe):
             raise ParameterError(f"c_recipe = {self.c_recipe!r} must be a CRecipe")
 
@@ -142,6 +147,7 @@ def _gas_recipe(series: str, n: int, pressure: float | None, seed: int, opts: Pr
         "gas_zeta": gas["zeta"] if opts.gas_zeta is None else opts.gas_zeta,
         "gas_velocity": gas["velocity"] if opts.gas_velocity is None else opts.gas_velocity,
         "gas_cundall": opts.gas_cundall, "phi0": opts.phi0, "max_steps": opts.max_steps,
+        **({"gas_finish": opts.gas_finish} if opts.gas_finish != "md" else {}),
         "material": opts.material.to_dict(), "diameter": opts.diameter, "psd": opts.psd.to_dict(),
     }  # fmt: skip
 
@@ -200,7 +206,7 @@ def jammed_gas(
 
     jam(p, rec["pressure"], inertia=rec["gas_inertia"], cundall=opts.gas_cundall, max_steps=opts.max_steps,
         gas_zeta=rec["gas_zeta"], final=False, snapshot=_snap if snapshot is not None else None,
-        done_before=done)  # fmt: skip
+        done_before=done, gas_finish=opts.gas_finish)  # fmt: skip
     p.meta["jammed_gas"] = rec
     return p
 
@@ -263,7 +269,8 @@ def prepare(
         p = compress_gas(n, pressure, seed=seed, mu=mu0, material=opts.material, diameter=opts.diameter,
                          phi0=opts.phi0, velocity=gas_velocity(gas_v, opts.material), inertia=gas_inertia,
                          cundall=opts.gas_cundall, max_steps=max_steps, gas_zeta=gas_zeta, final=final,
-                         final_cundall=cundall, final_inertia=inertia, psd=opts.psd)  # fmt: skip
+                         final_cundall=cundall, final_inertia=inertia, psd=opts.psd,
+                         gas_finish=opts.gas_finish)  # fmt: skip
     c_recipe = opts.c_recipe or CRecipe()
     if series == "C":
         set_friction(p, 0.3)
@@ -281,7 +288,7 @@ def prepare(
         "phi0": opts.phi0, "seconds": time.perf_counter() - t0,
         "c_recipe": asdict(c_recipe) if series == "C" else None,
         "material": opts.material.to_dict(), "diameter": opts.diameter, "inertia": inertia, "max_steps": max_steps,
-        "psd": opts.psd.to_dict(), "gas_given": gas is not None,
+        "psd": opts.psd.to_dict(), "gas_given": gas is not None, "gas_finish": opts.gas_finish,
     }  # fmt: skip
     return p
 

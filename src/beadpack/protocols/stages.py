@@ -36,6 +36,11 @@ FAST_CUNDALL = 0.7
 QUASISTATIC_INERTIA = 1e-4
 #: factor on the criteria of the loose stages (a jammed network, before its final settling)
 LOOSE_FACTOR = 100.0
+#: a frictionless gas counts as jammed (``gas_finish = "minimise"``) when the criteria hold within this factor and
+#: Φ changed by less than :data:`JAM_PHI_TOL` (relative) over the last :data:`JAM_WINDOW` steps
+JAM_FACTOR = 1000.0
+JAM_WINDOW = 10_000
+JAM_PHI_TOL = 5e-5
 #: default step budget of one equilibration stage
 MAX_STEPS = 2_000_000
 #: seconds between two progress lines of a running stage
@@ -111,6 +116,40 @@ def equilibrate(
     )  # fmt: skip
     _log_stage(p, rep)
     return rep
+
+
+def compress_until_jammed(
+    p: Packing,
+    control: CellControl,
+    *,
+    name: str,
+    cundall: float,
+    max_steps: int,
+    snapshot: Callable[[Packing, int], None] | None = None,
+    done_before: int = 0,
+) -> StageReport:
+    """Run ``p`` (in place) until it is jammed: the criteria hold within :data:`JAM_FACTOR` and Φ changed by
+    less than :data:`JAM_PHI_TOL` (relative) over the last :data:`JAM_WINDOW` steps.
+
+    The criteria alone pass in transients of a gas that still compacts (A, n = 1000: at Φ 0.628, 0.006 below
+    the jammed Φ).  ``snapshot`` and ``done_before`` as in :func:`equilibrate` (one snapshot per window).
+    """
+    sim = Simulation(p, control, cundall=cundall, criteria=EquilibriumCriteria().scaled(JAM_FACTOR))
+    t0 = time.perf_counter()
+    steps, imax, ok, rep = done_before, 0.0, False, None
+    while steps < max_steps and not ok:
+        phi0 = p.phi
+        n = min(JAM_WINDOW, max_steps - steps)
+        r = sim.run(n)
+        steps += n
+        imax = max(imax, r.inertia_max)
+        rep = sim.equilibrium()
+        ok = rep.ok and abs(p.phi - phi0) <= JAM_PHI_TOL * phi0
+        if snapshot is not None and not ok:
+            snapshot(p, steps)
+    out = StageReport(name, steps, time.perf_counter() - t0, ok, imax, rep.to_dict() if rep else None)
+    _log_stage(p, out)
+    return out
 
 
 def _minimise_and_check(p: Packing, pressure: float, ctl: CellControl, cundall: float, max_steps: int,

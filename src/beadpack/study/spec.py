@@ -73,6 +73,7 @@ PROTOCOL_TARGETS = {
     "diameter": ("prepare",),
     "material": ("prepare",),
     "psd": ("prepare",),
+    "gas_finish": ("prepare",),
 }
 
 
@@ -810,6 +811,7 @@ def _parse_protocol(src: str, po: Any, series: list, n: int) -> dict:
     checks["diameter"] = lambda k, v: _number(src, k, v, 0.0, 1.0, low_open=True)
     checks["material"] = lambda k, v: _material(src, k, v)
     checks["psd"] = lambda k, v: _psd(src, k, v)
+    checks["gas_finish"] = lambda k, v: _choice(src, k, v, ("md", "minimise"))
     for k in PROTOCOL_TARGETS:
         if k in po:
             protocol[k] = checks[k](f"protocol.{k}", po[k])
@@ -836,6 +838,12 @@ def _parse_protocol(src: str, po: Any, series: list, n: int) -> dict:
     _check_callable(src, "compress_to", COMPRESS_TO, resolve_function(COMPRESS_TO),
                     protocol_kwargs(protocol, "compress_to"), (None, 1e4), "compress_to")  # fmt: skip
     return protocol
+
+
+def _choice(src: str, key: str, v: Any, choices: tuple[str, ...]) -> str:
+    if v not in choices:
+        raise _err(src, f"{key} = {show(v)} must be one of {', '.join(repr(c) for c in choices)}")
+    return v
 
 
 def _psd(src: str, key: str, v: Any) -> str:
@@ -944,4 +952,4 @@ def spec_hash(spec: CampaignSpec) -> str:
 
 
 #: (table, key) of spec keys newer than the hash: left out of it while unset (``protocol.psd``, issue #15)
-_KEYS_HASHED_WHEN_SET = (("protocol", "psd"), ("measure", "path"))
+_KEYS_HASHED_WHEN_SET = (("protocol", "psd"), ("protocol", "gas_finish"), ("measure", "path"))
