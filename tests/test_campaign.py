@@ -796,23 +796,28 @@ def test_a_sample_shares_one_jammed_gas_among_a_a0_and_c():
 
 
 def test_campaign_with_a_shared_gas_equals_own_preparations(tmp_path):
-    """A tiny real campaign of A and A0 (one gas step for both): each level-1 state equals the state that
-    prepare() and compress_to make on their own, bit for bit."""
+    """A tiny real campaign of A and A0 (one gas step for both): each preparation is prepare() from the gas
+    step's state, bit for bit (which equals the series' own full preparation: tests/test_protocols.py), and the
+    gas step's record counts its steps, the preparations' records only their own."""
     from beadpack.io.hdf5 import load_packing
-    from beadpack.protocols.compression import compress_to
     from beadpack.protocols.series import prepare
 
     spec = tmp_path / "s.toml"
     spec.write_text(f'n = 48\nsamples = 1\nseeds = [2]\nseries = ["A", "A0"]\noutput = "{tmp_path / "out"}"\n'
-                    '[pressure]\nlevels = [2e4]\n[measure]\nanalyse = false\nmoduli = false\n')
+                    '[pressure]\nlevels = [1e4]\n[measure]\nanalyse = false\nmoduli = false\n')
     res = run_campaign(spec, workers=0, progress=False)
     out = Path(res["output"])
     assert res["steps"] == 5 and (out / "steps" / "A" / "s01" / "L00_gas.json").is_file()
+    gas = load_packing(out / "states" / "A" / "s01" / "L00_gas.h5")
+    gas_steps = json.loads((out / "steps" / "A" / "s01" / "L00_gas.json").read_text())["steps_total"]
+    assert gas_steps == gas.meta["stages"][-1]["steps"] > 0
     for s in ("A", "A0"):
-        ref = prepare(s, 48, 1e4, seed=2)
-        compress_to(ref, 2e4)
-        got = load_packing(out / "states" / s / "s01" / "L01.h5")
+        ref = prepare(s, 48, 1e4, seed=2, gas=gas)
+        got = load_packing(out / "states" / s / "s01" / "L00_prep.h5")
         assert np.array_equal(got.pos, ref.pos) and np.array_equal(got.L, ref.L), s
+        rec = json.loads((out / "steps" / s / "s01" / "L00_prep.json").read_text())
+        own = sum(st["steps"] for st in ref.meta["stages"][len(gas.meta["stages"]):])
+        assert rec["gas"] == "states/A/s01/L00_gas.h5" and rec["steps_total"] == own, s
 
 
 def test_killed_gas_step_continues_from_its_partial_state(tmp_path, monkeypatch):
@@ -820,7 +825,6 @@ def test_killed_gas_step_continues_from_its_partial_state(tmp_path, monkeypatch)
     campaign ends with the states of an uninterrupted run; the finished step leaves no partial state."""
     from beadpack.io.hdf5 import load_packing
     from beadpack.protocols import series as series_module
-    from beadpack.protocols.series import prepare
 
     monkeypatch.setattr(steps_module, "PARTIAL_SECONDS", 0.0)
     real = series_module.jammed_gas
@@ -847,10 +851,9 @@ def test_killed_gas_step_continues_from_its_partial_state(tmp_path, monkeypatch)
     run_campaign(spec, workers=0, progress=False)
     rec = json.loads((out / "steps" / "A" / "s01" / "L00_gas.json").read_text())
     assert rec["continued_from"] is True and not part.exists()
-    for s in ("A", "A0"):
-        ref = prepare(s, 48, 1e4, seed=2)
-        got = load_packing(out / "states" / s / "s01" / "L00_prep.h5")
-        assert np.array_equal(got.pos, ref.pos) and np.array_equal(got.L, ref.L), s
+    ref = real("A", 48, 1e4, seed=2)  # the uninterrupted gas
+    got = load_packing(out / "states" / "A" / "s01" / "L00_gas.h5")
+    assert np.array_equal(got.pos, ref.pos) and np.array_equal(got.L, ref.L) and got.step == ref.step
 
 
 def test_protocol_gas_finish_is_checked_and_hashed_only_when_set():

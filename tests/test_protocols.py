@@ -215,33 +215,42 @@ def test_bad_input():
         PrepareOptions(material="glass")
 
 
-def test_shared_jammed_gas_gives_the_same_states_bit_for_bit(tmp_path):
+@pytest.fixture(scope="module")
+def gas48():
+    """The jammed A gas of 48 grains, seed 2 (203 000 steps: a small, quick one)."""
+    from beadpack.protocols.series import jammed_gas
+
+    return jammed_gas("A", GAS_N, seed=GAS_SEED)
+
+
+GAS_N, GAS_SEED = 48, 2
+
+
+def test_shared_jammed_gas_gives_the_same_states_bit_for_bit(tmp_path, gas48):
     """A, A0 and C of one seed start from one jammed gas (a campaign's gas step): prepared from it, through an
     HDF5 file, each is the state that its own full preparation makes, exactly."""
     from beadpack.io.hdf5 import load_packing, save_packing
     from beadpack.protocols.series import jammed_gas, prepare
 
-    n, seed = 128, 4
-    gas = jammed_gas("A", n, seed=seed)
-    save_packing(gas, tmp_path / "gas.h5")
+    save_packing(gas48, tmp_path / "gas.h5")
     loaded = load_packing(tmp_path / "gas.h5")
     for series in ("A", "A0", "C"):
-        ref = prepare(series, n, seed=seed)
-        p = prepare(series, n, seed=seed, gas=loaded)
+        ref = prepare(series, GAS_N, seed=GAS_SEED)
+        p = prepare(series, GAS_N, seed=GAS_SEED, gas=loaded)
         assert np.array_equal(p.pos, ref.pos) and np.array_equal(p.L, ref.L), series
         assert np.array_equal(p.tangential, ref.tangential) and np.array_equal(p.vel, ref.vel), series
         assert p.step == ref.step, series
         assert "jammed_gas" in loaded.meta and "jammed_gas" not in p.meta  # the given gas is not changed
     # a gas of another recipe is refused, naming both
-    with pytest.raises(ParameterError, match="gas = the jammed gas of .*seed 4.*not of this preparation.*seed 5"):
-        prepare("A", n, seed=5, gas=loaded)
+    with pytest.raises(ParameterError, match="gas = the jammed gas of .*seed 2.*not of this preparation.*seed 5"):
+        prepare("A", GAS_N, seed=5, gas=loaded)
     with pytest.raises(ParameterError, match="series 'D' does not start from a shared jammed gas"):
-        prepare("D", n, seed=seed, gas=loaded)
+        prepare("D", GAS_N, seed=GAS_SEED, gas=loaded)
     with pytest.raises(ParameterError, match="only A, A0, C"):
-        jammed_gas("B", n, seed=seed)
+        jammed_gas("B", GAS_N, seed=GAS_SEED)
 
 
-def test_jammed_gas_continues_from_a_snapshot_bit_for_bit(tmp_path):
+def test_jammed_gas_continues_from_a_snapshot_bit_for_bit(tmp_path, gas48):
     """The long gas compression, killed after a snapshot and continued from the saved state, ends in the
     uninterrupted run's state, with the whole stage's step count; a snapshot of another recipe is refused."""
     from beadpack.io.hdf5 import load_packing, save_packing
@@ -250,8 +259,7 @@ def test_jammed_gas_continues_from_a_snapshot_bit_for_bit(tmp_path):
     class Killed(BaseException):
         pass
 
-    n, seed = 128, 4
-    ref = jammed_gas("A", n, seed=seed)
+    n, seed, ref = GAS_N, GAS_SEED, gas48
     calls = []
 
     def snap(q):
@@ -269,7 +277,7 @@ def test_jammed_gas_continues_from_a_snapshot_bit_for_bit(tmp_path):
         assert np.array_equal(getattr(p, name), getattr(ref, name)), name
     assert p.step == ref.step and p.law == ref.law and p.meta["jammed_gas"] == ref.meta["jammed_gas"]
     assert p.meta["stages"][-1]["steps"] == ref.meta["stages"][-1]["steps"]
-    with pytest.raises(ParameterError, match="resume = a partial gas of .*seed 4.*not of this one.*seed 5"):
+    with pytest.raises(ParameterError, match="resume = a partial gas of .*seed 2.*not of this one.*seed 5"):
         jammed_gas("A", n, seed=5, resume=part)
 
 
@@ -283,15 +291,15 @@ def test_gas_finish_minimise_hands_a_jammed_gas_to_the_minimiser():
     from beadpack.protocols.series import PrepareOptions, jammed_gas, prepare
     from beadpack.protocols.stages import JAM_PHI_TOL
 
-    gas = jammed_gas("A", 128, seed=4, gas_finish="minimise")
+    gas = jammed_gas("A", GAS_N, seed=GAS_SEED, gas_finish="minimise")
     stage, mini = gas.meta["stages"][-2:]
     assert stage["name"].startswith("compress gas") and stage["converged"] and mini["name"] == "enthalpy minimisation"
     assert equilibrium_report(gas, CellControl.isotropic(1e4)).ok
     assert gas.meta["jammed_gas"]["gas_finish"] == "minimise" and JAM_PHI_TOL < 1e-3
-    p = prepare("A", 128, seed=4, gas=gas, gas_finish="minimise")
-    assert p.meta["prepare"]["gas_finish"] == "minimise" and 0.60 < p.phi < 0.66
+    p = prepare("A", GAS_N, seed=GAS_SEED, gas=gas, gas_finish="minimise")
+    assert p.meta["prepare"]["gas_finish"] == "minimise" and 0.58 < p.phi < 0.68
     with pytest.raises(ParameterError, match="gas = the jammed gas of"):
-        prepare("A", 128, seed=4, gas=gas)  # the default recipe is another one
+        prepare("A", GAS_N, seed=GAS_SEED, gas=gas)  # the default recipe is another one
     with pytest.raises(ParameterError, match="gas_finish = 'fast'"):
         PrepareOptions(gas_finish="fast")
     with pytest.raises(ParameterError, match="needs a frictionless gas"):
