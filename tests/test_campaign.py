@@ -8,6 +8,7 @@ are fast.  It is plugged in through the spec key ``protocol.prepare``.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -795,6 +796,18 @@ def test_a_sample_shares_one_jammed_gas_among_a_a0_and_c():
     assert not [t for t in build_plan(apart) if t["kind"] == "gas"]
 
 
+@contextlib.contextmanager
+def _one_numba_thread():
+    import numba
+
+    prev = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(prev)
+
+
 def test_campaign_with_a_shared_gas_equals_own_preparations(tmp_path):
     """A tiny real campaign of A and A0 (one gas step for both): each preparation is prepare() from the gas
     step's state, bit for bit (which equals the series' own full preparation: tests/test_protocols.py), and the
@@ -812,7 +825,8 @@ def test_campaign_with_a_shared_gas_equals_own_preparations(tmp_path):
     gas_steps = json.loads((out / "steps" / "A" / "s01" / "L00_gas.json").read_text())["steps_total"]
     assert gas_steps == gas.meta["stages"][-1]["steps"] > 0
     for s in ("A", "A0"):
-        ref = prepare(s, 48, 1e4, seed=2, gas=gas)
+        with _one_numba_thread():  # as a campaign step runs (MD is deterministic for a thread count)
+            ref = prepare(s, 48, 1e4, seed=2, gas=gas)
         got = load_packing(out / "states" / s / "s01" / "L00_prep.h5")
         assert np.array_equal(got.pos, ref.pos) and np.array_equal(got.L, ref.L), s
         rec = json.loads((out / "steps" / s / "s01" / "L00_prep.json").read_text())
@@ -851,7 +865,8 @@ def test_killed_gas_step_continues_from_its_partial_state(tmp_path, monkeypatch)
     run_campaign(spec, workers=0, progress=False)
     rec = json.loads((out / "steps" / "A" / "s01" / "L00_gas.json").read_text())
     assert rec["continued_from"] is True and not part.exists()
-    ref = real("A", 48, 1e4, seed=2)  # the uninterrupted gas
+    with _one_numba_thread():  # as a campaign step runs (MD is deterministic for a thread count)
+        ref = real("A", 48, 1e4, seed=2)  # the uninterrupted gas
     got = load_packing(out / "states" / "A" / "s01" / "L00_gas.h5")
     assert np.array_equal(got.pos, ref.pos) and np.array_equal(got.L, ref.L) and got.step == ref.step
 
