@@ -620,6 +620,19 @@ TRIAXIAL_OPTIONS = (*_TRIAXIAL_NUMBERS, *_TRIAXIAL_FLAGS, "n_points", "unload_at
 _PROGRAMME_NAME = re.compile(r"[a-z][a-z0-9_]{0,39}")
 
 
+def _programme_scope(src: str, where: str, own: Any, branch: Any, series: list) -> tuple[list | None, str]:
+    """A named programme's ``series`` (None: all; else distinct series of the campaign, in campaign order)
+    and ``branch`` (``up``, ``down`` or ``both``), checked; shared by the triaxial and the path programmes."""
+    if own is not None:
+        if not isinstance(own, list) or not own or any(s not in series for s in own) or len(set(own)) < len(own):
+            raise _err(src, f"{where}.series = {show(own)} must be a list of distinct series of the campaign "
+                            f"{series}")  # fmt: skip
+        own = [s for s in series if s in own]
+    if branch not in ("up", "down", "both"):
+        raise _err(src, f"{where}.branch = {show(branch)} must be one of 'up', 'down', 'both'")
+    return own, branch
+
+
 def _parse_triaxial_programmes(src: str, tr: Any, series: list) -> list[dict] | None:
     """``[measure.triaxial]`` (one programme, step kind ``triaxial``) or ``[[measure.triaxial]]`` (named
     programmes, each with its own ``series``, ``at``, ``branch`` (``up``, the default, ``down`` or
@@ -641,15 +654,7 @@ def _parse_triaxial_programmes(src: str, tr: Any, series: list) -> list[dict] | 
         if any(p["name"] == name for p in progs):
             raise _err(src, f"measure.triaxial[{k}].name = {name!r} repeats a programme name")
         where = f"measure.triaxial.{name}"
-        own = item.pop("series", None)
-        if own is not None:
-            if not isinstance(own, list) or not own or any(s not in series for s in own) or len(set(own)) < len(own):
-                raise _err(src, f"{where}.series = {show(own)} must be a list of distinct series of the campaign "
-                                f"{series}")  # fmt: skip
-            own = [s for s in series if s in own]
-        branch = item.pop("branch", "up")
-        if branch not in ("up", "down", "both"):
-            raise _err(src, f"{where}.branch = {show(branch)} must be one of 'up', 'down', 'both'")
+        own, branch = _programme_scope(src, where, item.pop("series", None), item.pop("branch", "up"), series)
         prog = _parse_triaxial(src, item, where)
         if prog is not None:
             progs.append({"name": name, "series": own, "branch": branch, **prog})
@@ -764,15 +769,7 @@ def _parse_path_programmes(src: str, raw: Any, series: list) -> list[dict] | Non
             raise _err(src, f"measure.path[{k}].name = {name!r} repeats a programme name")
         where = f"measure.path.{name}"
         _check_keys(src, f"table {where}", item, allowed)
-        own = item.get("series")
-        if own is not None:
-            if not isinstance(own, list) or not own or any(s not in series for s in own) or len(set(own)) < len(own):
-                raise _err(src, f"{where}.series = {show(own)} must be a list of distinct series of the campaign "
-                                f"{series}")  # fmt: skip
-            own = [s for s in series if s in own]
-        branch = item.get("branch", "up")
-        if branch not in ("up", "down", "both"):
-            raise _err(src, f"{where}.branch = {show(branch)} must be one of 'up', 'down', 'both'")
+        own, branch = _programme_scope(src, where, item.get("series"), item.get("branch", "up"), series)
         at = item.get("at")
         if not isinstance(at, list) or not at:
             raise _err(src, f"{where}.at = {show(at)} must be a non-empty list of pressure levels (Pa), "
