@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from beadpack.core.errors import NotEquilibrated, ParameterError
-from beadpack.experiments.triaxial import default_inertia, isotropic_cycle, triaxial_test
+from beadpack.experiments.triaxial import REFINE_FACTOR, default_inertia, isotropic_cycle, triaxial_test
 from beadpack.experiments.triaxial_curves import elastic_threshold, fit_power_law
 from beadpack.experiments.triaxial_output import triaxial_command
 from beadpack.io.hdf5 import save_packing
@@ -95,6 +95,28 @@ def test_friction_sliding_is_what_softens_a_frictional_assembly():
 
     assert last_secant(hard) == pytest.approx(1.0, abs=0.02)
     assert last_secant(soft) < 0.99 * last_secant(hard)
+
+
+def test_a_threshold_near_the_first_strain_refines_the_start(state):
+    """The curve bends within REFINE_FACTOR of the first recorded strain (the D-at-1-kPa case): the start is
+    loaded again from ε₁^elas/20, which restores E_init = E*; the threshold itself does not move."""
+    kw = dict(max_strain=3e-3, first_strain=2e-4, fit_max_strain=4e-4, sliding_moduli=False)
+    coarse = triaxial_test(state, refine_start=False, **kw)
+    fine = triaxial_test(state, **kw)
+    assert coarse.eps1_elas < REFINE_FACTOR * 2e-4  # the case the refinement is for
+    assert coarse.settings["first_strain_refined"] is None and "refine_start" not in coarse.phases
+    assert coarse.E_init_slope / coarse.E_matrix < 0.98  # the fit reads a curve that already bends
+    first = fine.settings["first_strain_refined"]
+    assert first == pytest.approx(coarse.eps1_elas / 20, rel=1e-9)
+    assert fine.E_init_slope == pytest.approx(fine.E_matrix, rel=0.01)
+    assert fine.eps1_elas == pytest.approx(coarse.eps1_elas, rel=0.02)
+    e1 = fine.table.eps1.to_numpy()
+    assert e1[0] == pytest.approx(first, rel=0.05) and np.all(np.diff(e1) > 0)
+    # the added points continue the main curve: equal secants on both sides of the join
+    below, above = fine.table[e1 < 2e-4].iloc[-1], fine.table[e1 >= 2e-4 * 0.95].iloc[0]
+    assert below.q / below.eps1 == pytest.approx(above.q / above.eps1, rel=0.02)
+    assert fine.steps == coarse.steps + fine.phases["refine_start"]["steps"]
+    assert "refine_start" in fine.tables and fine.noise["refined_first_signal_over_P"] > 0
 
 
 # ------------------------------------------------------------ reversibility

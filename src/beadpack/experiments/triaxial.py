@@ -73,6 +73,12 @@ LOW_PRESSURE = 10e3
 ISOTROPIC_INERTIA = 1e-5
 
 
+#: an elastic threshold closer than this factor to ``first_strain`` leaves the initial slope unresolved
+REFINE_FACTOR = 5.0
+#: the smallest first strain of a refined start (stress resolution of a double-precision state)
+MIN_FIRST_STRAIN = 1e-11
+
+
 def default_inertia(pressure: float) -> float:
     """I = 1e-5 below 10 kPa, 1e-4 otherwise (§VII).
 
@@ -465,6 +471,7 @@ def triaxial_test(
     tolerance: float = ELASTIC_TOLERANCE,
     sliding_moduli: bool = True,
     isotropic_inertia: float = ISOTROPIC_INERTIA,
+    refine_start: bool = True,
 ) -> TriaxialResult:
     """Axisymmetric triaxial compression of an isotropic state at small strain (§VII, Figs. 12–18).
 
@@ -484,7 +491,11 @@ def triaxial_test(
     before loading, ``window`` the relative averaging window and
     ``fit_max_strain`` the upper end of the initial-slope fit (narrowed by :func:`initial_fit_window`);
     ``sliding_moduli`` also computes E along axis 1 with the contacts at the
-    Coulomb limit sliding (``E_matrix_sliding``).  The packing is not modified.
+    Coulomb limit sliding (``E_matrix_sliding``).  ``refine_start``: when the
+    elastic threshold lies within ``REFINE_FACTOR`` of ``first_strain`` (the curve
+    bends in its first half-decade, so the initial slope is not resolved), the
+    loading is repeated from ε₁^elas/20 up to ``first_strain`` and those points are
+    added below the curve (:func:`_refined_start`).  The packing is not modified.
     """
     t_start = time.perf_counter()
     check_range("max_strain", max_strain, 0.0, 0.1, low_open=True)
@@ -553,24 +564,36 @@ def triaxial_test(
     loading = hist[hist.phase == 1]
     table = _binned(loading, targets, window)
 
-    e1 = table.eps1.to_numpy()
-    qv = table.q.to_numpy()
-    ev = table.eps_v.to_numpy()
-    fit = e1 <= initial_fit_window(e1, qv, first_strain, fit_max_strain) * (1.0 + window)
-    E_slope = _slope_through_origin(e1[fit], qv[fit])
-    sv = _slope_through_origin(e1[fit], ev[fit])
-    nu_slope = 0.5 * (1.0 - sv)
+    E_slope, nu_slope = _initial_slope(table, first_strain, fit_max_strain, window)
     if not math.isfinite(E_ax):
         E_ax, nu_ax, E_iso, nu_iso = E_slope, nu_slope, E_slope, nu_slope
-    eps_elas, _ = elastic_threshold(e1, qv, E_ax * e1, tolerance)
-    epsv_elas, _ = elastic_threshold(e1, ev, (1.0 - 2.0 * nu_ax) * e1, tolerance)
-    eps_elas_slope, _ = elastic_threshold(e1, qv, E_slope * e1, tolerance)
+    eps_elas, k_out = _thresholds(table, E_ax, nu_ax, E_slope, tolerance)[0]
+    first_read, early_hist = first_strain, None
+    # k_out = 0: soft from the first point on (contacts sliding at once), no threshold to resolve
+    if refine_start and k_out > 0 and eps_elas < REFINE_FACTOR * first_strain:
+        first_read = max(eps_elas / 20.0, MIN_FIRST_STRAIN)
+        t0 = time.perf_counter()
+        early, early_hist, early_noise, early_steps = _refined_start(
+            packing, P, first_read, first_strain, cell_inertia=cell_inertia, settle_time=settle_time,
+            growth_time=growth_time, rate_max=rate_max, window=window,
+        )  # fmt: skip
+        phases["refine_start"] = {"steps": early_steps, "seconds": time.perf_counter() - t0}
+        noise["refined_first_signal_over_P"] = early_noise["first_signal_over_P"] = (
+            E_ax * first_read / P if math.isfinite(E_ax) else math.nan
+        )
+        noise["refined_q_std_over_P"] = early_noise["q_std_over_P"]
+        table = pd.concat([early, table], ignore_index=True)
+        E_slope, nu_slope = _initial_slope(table, first_read, fit_max_strain, window)
+    (eps_elas, _), (epsv_elas, _), (eps_elas_slope, _) = _thresholds(table, E_ax, nu_ax, E_slope, tolerance)
+    e1, qv = table.eps1.to_numpy(), table.q.to_numpy()
     q_elas = _interp_log(e1, qv, eps_elas) / P
     q_elas_slope = _interp_log(e1, qv, eps_elas_slope) / P
 
     for rec, (name, bdf) in zip(unloading, tables.items(), strict=True):
         rec.update(_analyse_unloading(bdf, P, E_ax))
         rec["name"] = name
+    if early_hist is not None:
+        tables["refine_start"] = early_hist
     imax = max([run.imax] + [u["inertia_number_max"] for u in unloading])
 
     ini = None
@@ -594,7 +617,8 @@ def triaxial_test(
         imax = max(imax, iso["inertia_number_max"])
         tables["isotropic_cycle"] = iso.pop("table")
 
-    steps = run.steps + sum(u["steps"] for u in unloading) + (ini["steps"] if ini else 0) + (iso["steps"] if iso else 0)
+    steps = run.steps + phases.get("refine_start", {}).get("steps", 0) + sum(u["steps"] for u in unloading)
+    steps += (ini["steps"] if ini else 0) + (iso["steps"] if iso else 0)
     res = TriaxialResult(
         pressure=P,
         n=packing.n,
@@ -621,6 +645,7 @@ def triaxial_test(
             "max_strain": max_strain,
             "inertia": I_target,
             "first_strain": first_strain,
+            "first_strain_refined": first_read if first_read < first_strain else None,
             "n_points": int(n_points),
             "unload_at": unload_at,
             "growth_time": growth_time,
@@ -646,6 +671,49 @@ def triaxial_test(
         E_matrix_sliding=E_sl,
     )
     return res
+
+
+def _initial_slope(
+    table: pd.DataFrame, first_strain: float, fit_max_strain: float, window: float
+) -> tuple[float, float]:
+    """E and ν of the initial slope: fits through the origin of q and ε_v over :func:`initial_fit_window`."""
+    e1, qv, ev = table.eps1.to_numpy(), table.q.to_numpy(), table.eps_v.to_numpy()
+    fit = e1 <= initial_fit_window(e1, qv, first_strain, fit_max_strain) * (1.0 + window)
+    return _slope_through_origin(e1[fit], qv[fit]), 0.5 * (1.0 - _slope_through_origin(e1[fit], ev[fit]))
+
+
+def _thresholds(table: pd.DataFrame, E: float, nu: float, E_slope: float, tolerance: float) -> tuple:
+    """ε₁^elas (q against E ε₁), ε_v^elas (against (1 − 2ν) ε₁, eq. 31) and ε₁^elas against the initial slope."""
+    e1, qv, ev = table.eps1.to_numpy(), table.q.to_numpy(), table.eps_v.to_numpy()
+    return (
+        elastic_threshold(e1, qv, E * e1, tolerance),
+        elastic_threshold(e1, ev, (1.0 - 2.0 * nu) * e1, tolerance),
+        elastic_threshold(e1, qv, E_slope * e1, tolerance),
+    )
+
+
+def _refined_start(
+    packing: Packing, P: float, first: float, upto: float, *, cell_inertia: float, settle_time: float,
+    growth_time: float, rate_max: float, window: float,
+) -> tuple[pd.DataFrame, pd.DataFrame, dict, int]:  # fmt: skip
+    """The same loading again, recorded from ``first`` (10 per decade) to just below ``upto``.
+
+    The ramp ε̇₁ = (ε₁ + ε₀)/τ_g starts from ε₀ = ``first``/100, as the main run's does
+    from its own first strain, so the two runs follow the same curve where they overlap.
+    Returns the binned rows, the raw samples, the noise record and the steps.
+    """
+    p = packing.copy()
+    p.vel[:] = 0.0
+    p.omega[:] = 0.0
+    run = TriaxialCell(p, P, cell_inertia=cell_inertia)
+    tau_g = growth_time * run.tau_i
+    every = max(1, int(round(0.01 * tau_g / p.dt)))
+    noise = settle_cell(run, settle_time, every)
+    _load(run, rate_max=rate_max, tau_g=tau_g, eps_end=upto, eps_seed=first / 100.0, every=every)
+    hist = run.frame()
+    k = max(int(round(10 * math.log10(upto / first))), 1)
+    targets = np.logspace(math.log10(first), math.log10(upto), k + 1)[:-1]
+    return _binned(hist[hist.phase == 1], targets, window), hist, noise, run.steps
 
 
 def _bulk_of_state(packing: Packing) -> float:

@@ -614,7 +614,7 @@ _TRIAXIAL_NUMBERS = {
     "tolerance": (0.0, 1.0, True, True),
     "isotropic_inertia": (0.0, math.inf, True, False),
 }
-_TRIAXIAL_FLAGS = ("initial_contacts_only", "isotropic", "refuse_unequilibrated", "sliding_moduli")
+_TRIAXIAL_FLAGS = ("initial_contacts_only", "isotropic", "refuse_unequilibrated", "sliding_moduli", "refine_start")
 TRIAXIAL_OPTIONS = (*_TRIAXIAL_NUMBERS, *_TRIAXIAL_FLAGS, "n_points", "unload_at")
 
 
