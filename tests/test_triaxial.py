@@ -84,6 +84,9 @@ def test_friction_sliding_is_what_softens_a_frictional_assembly():
     set_friction(stiff, math.inf)
     hard = triaxial_test(stiff, max_strain=2e-6, sliding_moduli=False)
     assert soft.mobilized_fraction > 0.02
+    # soft from the first point: the start is refined 20x, and the curve is soft there too (no elastic range)
+    first = soft.settings["first_strain_refined"]
+    assert first is not None and first < 1e-8 and soft.eps1_elas <= 1.05 * first
     assert hard.E_matrix == pytest.approx(soft.E_matrix, rel=1e-9)  # same contacts, same K
     assert hard.E_init_slope == pytest.approx(hard.E_matrix, rel=0.02)
 

@@ -567,10 +567,11 @@ def triaxial_test(
     E_slope, nu_slope = _initial_slope(table, first_strain, fit_max_strain, window)
     if not math.isfinite(E_ax):
         E_ax, nu_ax, E_iso, nu_iso = E_slope, nu_slope, E_slope, nu_slope
-    eps_elas, k_out = _thresholds(table, E_ax, nu_ax, E_slope, tolerance)[0]
+    eps_elas, _ = _thresholds(table, E_ax, nu_ax, E_slope, tolerance)[0]
     first_read, early_hist = first_strain, None
-    # k_out = 0: soft from the first point on (contacts sliding at once), no threshold to resolve
-    if refine_start and k_out > 0 and eps_elas < REFINE_FACTOR * first_strain:
+    # also when the curve is out of the band from its first point (ε₁^elas = first_strain): the threshold
+    # may lie below the record (D at 1 kPa, seed 2), or the state is soft from zero strain
+    if refine_start and eps_elas < REFINE_FACTOR * first_strain:
         first_read = max(eps_elas / 20.0, MIN_FIRST_STRAIN)
         t0 = time.perf_counter()
         early, early_hist, early_noise, early_steps = _refined_start(
