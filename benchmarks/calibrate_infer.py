@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from beadpack.study.infer import cross_validate, fit_calibration, save_calibration
+from beadpack.study.infer import cross_validate, fit_calibration, save_calibration, series_coverage
 from beadpack.study.tables import read_results
 
 HERE = Path(__file__).resolve().parent
@@ -39,12 +39,10 @@ def main() -> None:
         # leave one protocol out: train without a series, test on it (its preparation unknown to the fit)
         rs = cross_validate(d, fold="series", use_phi=use_phi)
         cv_series[use_phi] = rs
-        per = {}
-        for row in rs["rows"]:
-            per.setdefault(row["series"], []).append(row["z_lo"] <= row["z_true"] <= row["z_hi"])
+        count = {s: sum(r["series"] == s for r in rs["rows"]) for s in series_coverage(rs)}
         print(f"leave one series out, Φ {'given' if use_phi else 'not given'}: {rs['n']} states, 90 % coverage "
               f"{100 * rs['coverage']:.1f} %, mean |error| {rs['mean_abs_error']:.3f}; per series: "
-              + ", ".join(f"{s} {100 * np.mean(v):.0f} % of {len(v)}" for s, v in sorted(per.items())))  # fmt: skip
+              + ", ".join(f"{s} {100 * c:.0f} % of {count[s]}" for s, c in series_coverage(rs).items()))  # fmt: skip
     for use_phi in (True, False):
         r = cross_validate(d, fold="sample", use_phi=use_phi)
         cv[use_phi] = r
@@ -66,13 +64,18 @@ def main() -> None:
             "rows": int(len(d)),
             "pressures_Pa": [float(d["pressure"].min()), float(d["pressure"].max())],
             "cross_validation": {
-                "fold": "sample, leave one out", "n": cv[True]["n"],
-                "coverage_90_with_phi": cv[True]["coverage"], "coverage_90_without_phi": cv[False]["coverage"],
+                "fold": "sample, leave one out",
+                "n": cv[True]["n"],
+                "coverage_90_with_phi": cv[True]["coverage"],
+                "coverage_90_without_phi": cv[False]["coverage"],
                 "within_1sd_with_phi": cv[True]["within_sd"],
                 "mean_abs_error_z_star_with_phi": cv[True]["mean_abs_error"],
                 "mean_abs_error_z_star_without_phi": cv[False]["mean_abs_error"],
                 "series_out_coverage_90_with_phi": cv_series[True]["coverage"],
                 "series_out_coverage_90_without_phi": cv_series[False]["coverage"],
+                # read by infer_z: the series it names when the preparation is unknown
+                "series_out_coverage_90_by_series_with_phi": series_coverage(cv_series[True]),
+                "series_out_coverage_90_by_series_without_phi": series_coverage(cv_series[False]),
             },  # fmt: skip
             "made_by": "benchmarks/calibrate_infer.py --write",
         }

@@ -189,3 +189,20 @@ def test_unknown_preparation_widens_the_interval():
     assert seen["protocol_known"] and not unseen["protocol_known"]
     assert unseen["z_star_sd"] > 1.3 * seen["z_star_sd"]
     assert "not one the calibration was fitted on" in unseen["protocol_note"]
+
+
+def test_unknown_preparation_names_the_series_the_others_could_not_predict(cal):
+    """The calibration records each series' leave-one-series-out coverage; for an unknown preparation,
+    infer names those that fell short of the 90 % interval, and says nothing for a known one."""
+    cv = {"series_out_coverage_90_by_series_with_phi": {"A": 1.0, "A0": 0.59, "D": 0.85},
+          "series_out_coverage_90_by_series_without_phi": {"A": 1.0, "A0": 0.95, "D": 0.9}}  # fmt: skip
+    c = dict(cal, provenance={"cross_validation": cv})
+    b, g = truth(5.4, 0.61)
+    unit = UNIT * 1e5 ** (1 / 3)
+    kw = {"B": b * unit, "G": g * unit, "calibration": c}
+    unseen = infer_z(1e5, phi=0.61, **kw)
+    (msg,) = [w for w in unseen["warnings"] if "leave-one-series-out" in w]
+    assert "A0 59 %" in msg and "D" not in msg.split(":")[1] and "A 100" not in msg  # only A0 fell short
+    assert not [w for w in infer_z(1e5, phi=0.61, protocol="A", **kw)["warnings"] if "leave-one" in w]
+    assert not [w for w in infer_z(1e5, **kw)["warnings"] if "leave-one" in w]  # without Φ none fell short
+    assert not [w for w in infer_z(1e5, phi=0.61, level=0.8, **kw)["warnings"] if "leave-one" in w]

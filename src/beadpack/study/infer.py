@@ -323,6 +323,8 @@ def infer_z(
     else:
         note = ("this calibration records no scatter between preparations (protocol_cov): the interval assumes "
                 "the packing was prepared like the calibrated ones")  # fmt: skip
+    if not known:
+        warn.extend(_protocol_coverage_warnings(cal, level, phi is not None))
     r1 = b_obs[None, :] - pred["b_r"]
     r2 = g_obs[None, :] - pred["g_r"]
     s11 = Sr[0, 0] + pred["b_r_var"] + (rel_error * b_obs[None, :]) ** 2
@@ -387,6 +389,34 @@ def infer_z(
         "warnings": warn,
         "calibration": {"n_points": cal.get("n_points"), "ranges": rg, "provenance": cal.get("provenance", {})},
     }
+
+
+#: a series left out of the fit whose interval coverage fell this far below the nominal level is named
+COVERAGE_SHORTFALL = 0.1
+
+
+def _protocol_coverage_warnings(cal: dict, level: float, phi_given: bool) -> list[str]:
+    """Warnings for a preparation the calibration has not seen: the series whose leave-one-series-out
+    coverage (recorded by ``benchmarks/calibrate_infer.py --write`` in the provenance) fell short."""
+    cv = (cal.get("provenance") or {}).get("cross_validation") or {}
+    by = cv.get("series_out_coverage_90_by_series_" + ("with_phi" if phi_given else "without_phi"))
+    if not by or abs(level - 0.9) > 1e-9:  # the recorded coverages are those of the 90 % interval
+        return []
+    short = {s: c for s, c in by.items() if c < 0.9 - COVERAGE_SHORTFALL}
+    if not short:
+        return []
+    named = ", ".join(f"{s} {100 * c:.0f} %" for s, c in sorted(short.items()))
+    return [f"left out of the fit, these calibrated preparations had fewer of their states inside the 90 % "
+            f"interval than 90 %: {named} (leave-one-series-out): a preparation unlike the calibrated ones "
+            "can lie outside this interval"]  # fmt: skip
+
+
+def series_coverage(result: dict) -> dict:
+    """Per series, the fraction of held-out rows of a :func:`cross_validate` result inside their interval."""
+    by: dict = {}
+    for r in result["rows"]:
+        by.setdefault(str(r["series"]), []).append(r["z_lo"] <= r["z_true"] <= r["z_hi"])
+    return {s: float(np.mean(v)) for s, v in sorted(by.items())}
 
 
 def cross_validate(results, *, fold: str = "sample", use_phi: bool = True, level: float = 0.9, **fit_kw) -> dict:
