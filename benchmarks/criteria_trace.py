@@ -4,8 +4,9 @@ Runs ``prepare(SERIES, n, seed)``, or with ``--state FILE --pressure P`` one pre
 (``compress_to`` with the campaign's I = 1e-4 and Cundall 0.7), with the stages' progress lines logged at every
 criteria check (500 steps).  Prints, per stage, its steps and, for each criterion (force, torque, stress,
 kinetic), the last packing step at which it failed and the share of the stage's checks it failed.
-``--cell-damping`` replaces ζ_c of every isotropic cell (default 1, critical; an experiment, not an option of
-the recipes).  The state's Φ, z*, x₀, B and G are printed after.
+``--cell-damping`` replaces ζ_c of every isotropic cell (default 1, critical), and ``--release-rounds`` and
+``--release-max-steps`` the ``rounds`` (6) and ``max_steps`` (100 000) of the pressure step's
+``release_sliding``: experiments, not options of the recipes.  The state's Φ, z*, x₀, B and G are printed after.
 
     OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python benchmarks/criteria_trace.py --series A --n 1000 --seed 1
     OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python benchmarks/criteria_trace.py --series A --n 1000 --seed 1 \\
@@ -22,11 +23,11 @@ import re
 import time
 
 import beadpack.engine.cell as cell
+import beadpack.protocols.compression as compression
 import beadpack.protocols.stages as stages
 from beadpack.core.units import parse_pressure
 from beadpack.elastic.moduli import moduli
 from beadpack.io.hdf5 import load_packing
-from beadpack.protocols.compression import compress_to
 from beadpack.protocols.series import prepare
 from beadpack.structure.microstructure import analyse
 
@@ -52,6 +53,8 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=1000)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--cell-damping", type=float, default=None)
+    ap.add_argument("--release-rounds", type=int, default=None)
+    ap.add_argument("--release-max-steps", type=int, default=None)
     ap.add_argument("--state", help="a saved state: trace one pressure step from it instead of a preparation")
     ap.add_argument("--pressure", help="the pressure step's target (with --state)")
     args = ap.parse_args()
@@ -63,6 +66,14 @@ def main() -> None:
             return iso(cls, pressure, inertia, **kw)
 
         cell.CellControl.isotropic = classmethod(damped)
+    release = {k: v for k, v in (("rounds", args.release_rounds), ("max_steps", args.release_max_steps)) if v}
+    if release:
+        original = compression.release_sliding
+
+        def release_sliding(p, pressure, **kw):
+            return original(p, pressure, **{**kw, **release})
+
+        compression.release_sliding = release_sliding
     stages.PROGRESS_SECONDS = 0.0  # a progress line at every criteria check
     col = _Collect()
     log = logging.getLogger("beadpack")
@@ -75,14 +86,14 @@ def main() -> None:
             raise SystemExit("error: --state needs --pressure")
         p = load_packing(args.state)
         n_before = len(p.meta.get("stages", []))
-        compress_to(p, parse_pressure(args.pressure), inertia=1e-4, cundall=0.7, max_steps=5_000_000)
+        compression.compress_to(p, parse_pressure(args.pressure), inertia=1e-4, cundall=0.7, max_steps=5_000_000)
         stage_list = p.meta["stages"][n_before:]
         what = f"{args.state} to {args.pressure}"
     else:
         p = prepare(args.series, n=args.n, seed=args.seed)
         stage_list = p.meta["stages"]
         what = f"series {args.series}, n = {args.n}, seed {args.seed}"
-    print(f"{what}, cell damping {damping}: {time.perf_counter() - t:.0f} s")
+    print(f"{what}, cell damping {damping}, release {release or 'default'}: {time.perf_counter() - t:.0f} s")
     pending = list(col.rows)
     for s in stage_list:
         # a stage's checks are the next ones logged under its name, one per 500 steps (rounds share a name)
