@@ -13,6 +13,10 @@ kinetic), the last packing step at which it failed and the share of the stage's 
         --cell-damping 0.3
     OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python benchmarks/criteria_trace.py \\
         --state RESULTS/states/A/s01/L16.h5 --pressure 10kPa
+
+``--cycle`` (with ``--state``, the prepared state) runs instead the campaign's whole cycle, half-decades from
+the state's pressure to 100 MPa and back, and prints each level's steps and state (Φ, z*, x₀, B, G), to set
+against the campaign's own ``results.csv``.
 """
 
 from __future__ import annotations
@@ -47,6 +51,26 @@ class _Collect(logging.Handler):
             self.rows.append((m["stage"], int(m["step"]), ratios))
 
 
+def run_cycle(p, what: str) -> None:
+    """The campaign's cycle (half-decades to 100 MPa and back), one line per level."""
+    import math
+
+    p0 = float(round(p.pressure() if callable(getattr(p, "pressure", None)) else p.pressure))
+    k_top = round(2 * math.log10(1e8 / p0))
+    levels = [p0 * 10 ** (k / 2) for k in [*range(1, k_top + 1), *range(k_top - 1, -1, -1)]]
+    print(what)
+    total, t0 = 0, time.perf_counter()
+    for lvl, P in enumerate(levels, start=1):
+        n0 = len(p.meta.get("stages", []))
+        compression.compress_to(p, P, inertia=1e-4, cundall=0.7, max_steps=5_000_000)
+        steps = sum(int(s["steps"]) for s in p.meta["stages"][n0:])
+        total += steps
+        a, m = analyse(p), moduli(p)
+        print(f"  L{lvl:02d} P {P:10.4g} Pa: {steps:>7} steps; Φ {p.phi:.4f}, z* {a['z_star']:.3f}, "
+              f"x0 {a['x0']:.4f}, B {m.B:.4g} Pa, G {m.G:.4g} Pa", flush=True)  # fmt: skip
+    print(f"  total {total} steps, {time.perf_counter() - t0:.0f} s")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--series", default="A")
@@ -57,6 +81,7 @@ def main() -> None:
     ap.add_argument("--release-max-steps", type=int, default=None)
     ap.add_argument("--state", help="a saved state: trace one pressure step from it instead of a preparation")
     ap.add_argument("--pressure", help="the pressure step's target (with --state)")
+    ap.add_argument("--cycle", action="store_true", help="the whole cycle from --state (to 100 MPa and back)")
     args = ap.parse_args()
     if args.cell_damping is not None:
         iso = cell.CellControl.isotropic.__func__
@@ -81,6 +106,9 @@ def main() -> None:
     log.addHandler(col)
     damping = args.cell_damping if args.cell_damping is not None else "default (1)"
     t = time.perf_counter()
+    if args.state and args.cycle:
+        run_cycle(load_packing(args.state), what=f"{args.state}, release {release or 'default'}")
+        return
     if args.state:
         if not args.pressure:
             raise SystemExit("error: --state needs --pressure")
