@@ -492,10 +492,11 @@ def triaxial_test(
     ``fit_max_strain`` the upper end of the initial-slope fit (narrowed by :func:`initial_fit_window`);
     ``sliding_moduli`` also computes E along axis 1 with the contacts at the
     Coulomb limit sliding (``E_matrix_sliding``).  ``refine_start``: when the
-    elastic threshold lies within ``REFINE_FACTOR`` of ``first_strain`` (the curve
-    bends in its first half-decade, so the initial slope is not resolved), the
-    loading is repeated from ε₁^elas/20 up to ``first_strain`` and those points are
-    added below the curve (:func:`_refined_start`).  The packing is not modified.
+    elastic threshold lies within ``REFINE_FACTOR`` of ``first_strain``, or the curve
+    is out of the tolerance band from its first point (either way the initial slope is
+    not resolved), the loading is repeated from ε₁^elas/20 up to ``first_strain`` and
+    those points are added below the curve (:func:`_refined_start`; docs/triaxial.md,
+    "D at 1 kPa").  The packing is not modified.
     """
     t_start = time.perf_counter()
     check_range("max_strain", max_strain, 0.0, 0.1, low_open=True)
@@ -579,9 +580,7 @@ def triaxial_test(
             growth_time=growth_time, rate_max=rate_max, window=window,
         )  # fmt: skip
         phases["refine_start"] = {"steps": early_steps, "seconds": time.perf_counter() - t0}
-        noise["refined_first_signal_over_P"] = early_noise["first_signal_over_P"] = (
-            E_ax * first_read / P if math.isfinite(E_ax) else math.nan
-        )
+        noise["refined_first_signal_over_P"] = E_ax * first_read / P if math.isfinite(E_ax) else math.nan
         noise["refined_q_std_over_P"] = early_noise["q_std_over_P"]
         table = pd.concat([early, table], ignore_index=True)
         E_slope, nu_slope = _initial_slope(table, first_read, fit_max_strain, window)
