@@ -391,7 +391,7 @@ def fig08(df, ctx):
         est = _zero_bootstrap(d[d["series"] == "A0"] if "A0" in set(d["series"]) else d, "z_star", 6)
         x = np.linspace(min(f["x0"], z.min()) - 0.02, z.max() + 0.05, 10)
         sd = _sd_text(est)
-        ax.plot(x, f["a"] + f["b"] * x, "k-", lw=1, label=f"fit ({f['n']} points): g_a = 0 at z* = {f['x0']:.3f} {sd}")
+        ax.plot(x, f["a"] + f["b"] * x, "k-", lw=1, label=f"fit ({f['n']} points): g_a = 0 at z* = {f['x0']:.3f}\n{sd}")
         ax.axhline(0.0, color="gray", lw=0.8)
         notes.append(f"g_a = 0 at z* = {f['x0']:.4f} {sd} (paper: 5.994 ± 0.008)")
         ctx["fit08"] = {**f, "bootstrap": est.to_dict() if est else None}
@@ -439,7 +439,8 @@ def fig09(df, ctx):
         est = _zero_bootstrap(d[d["series"] == fit_s] if fit_s else d, "z_2star", 4)
         x = np.linspace(min(f["x0"], z.min()) - 0.05, np.nanmax([v["x"].max() for v in lm.values()]), 10)
         sd = _sd_text(est)
-        ax.plot(x, f["a"] + f["b"] * x, "k:", lw=1, label=f"fit: g_a = 0 at z** = {f['x0']:.3f} {sd}")
+        # two lines: a long one-line label widens the outside legend, and constrained layout squeezes the axes
+        ax.plot(x, f["a"] + f["b"] * x, "k:", lw=1, label=f"fit: g_a = 0 at z** = {f['x0']:.3f}\n{sd}")
         notes.append(f"g_a = 0 at z** = {f['x0']:.3f} {sd} (paper, Z: 3.99 ± 0.02)")
         ctx["fit09"] = {**f, "bootstrap": est.to_dict() if est else None}
     ax.axhline(0.0, color="gray", lw=0.8)
