@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import re
 import time
 
@@ -53,9 +54,7 @@ class _Collect(logging.Handler):
 
 def run_cycle(p, what: str) -> None:
     """The campaign's cycle (half-decades to 100 MPa and back), one line per level."""
-    import math
-
-    p0 = float(round(p.pressure() if callable(getattr(p, "pressure", None)) else p.pressure))
+    p0 = float(round(p.pressure()))
     k_top = round(2 * math.log10(1e8 / p0))
     levels = [p0 * 10 ** (k / 2) for k in [*range(1, k_top + 1), *range(k_top - 1, -1, -1)]]
     print(what)

@@ -36,7 +36,13 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 from beadpack.engine.dynamics import Simulation  # noqa: E402
-from beadpack.engine.pair_kernel import Buffers, chunk_bounds, contact_params, pair_forces_accumulate  # noqa: E402
+from beadpack.engine.pair_kernel import (  # noqa: E402
+    Buffers,
+    _cross,
+    chunk_bounds,
+    contact_params,
+    pair_forces_accumulate,
+)
 from beadpack.io.hdf5 import load_packing  # noqa: E402
 
 
@@ -91,9 +97,11 @@ def law_pass(G, C, T, hprev, TO, HO, active, L, e, law, dt, O):
         lj = C[4, k] * d
         wix, wiy, wiz = G[6, k], G[7, k], G[8, k]
         wjx, wjy, wjz = G[9, k], G[10, k], G[11, k]
-        vx = G[3, k] - ex * dx - lj * (wjy * nz - wjz * ny) - li * (wiy * nz - wiz * ny)
-        vy = G[4, k] - ey * dy - lj * (wjz * nx - wjx * nz) - li * (wiz * nx - wix * nz)
-        vz = G[5, k] - ez * dz - lj * (wjx * ny - wjy * nx) - li * (wix * ny - wiy * nx)
+        cix, ciy, ciz = _cross(wix, wiy, wiz, nx, ny, nz)
+        cjx, cjy, cjz = _cross(wjx, wjy, wjz, nx, ny, nz)
+        vx = G[3, k] - ex * dx - lj * cjx - li * cix
+        vy = G[4, k] - ey * dy - lj * cjy - li * ciy
+        vz = G[5, k] - ez * dz - lj * cjz - li * ciz
         vn = vx * nx + vy * ny + vz * nz
         n_tot = n_el - zeta * 2.0 * math.sqrt(C[2, k] * kn) * vn
         n_tot = n_tot if n_tot > 0.0 else 0.0
@@ -114,9 +122,7 @@ def law_pass(G, C, T, hprev, TO, HO, active, L, e, law, dt, O):
         t2h = th * th
         c = (1.0 - 0.5 * t2h * (1.0 - t2h / 12.0)) * s
         sn = th * (1.0 - t2h / 6.0 * (1.0 - t2h / 20.0)) * s
-        qx = ny * tz - nz * ty
-        qy = nz * tx - nx * tz
-        qz = nx * ty - ny * tx
+        qx, qy, qz = _cross(nx, ny, nz, tx, ty, tz)
         tx = tx * c + qx * sn
         ty = ty * c + qy * sn
         tz = tz * c + qz * sn
@@ -130,9 +136,7 @@ def law_pass(G, C, T, hprev, TO, HO, active, L, e, law, dt, O):
         tx *= sc
         ty *= sc
         tz *= sc
-        qx = ny * tz - nz * ty
-        qy = nz * tx - nx * tz
-        qz = nx * ty - ny * tx
+        qx, qy, qz = _cross(nx, ny, nz, tx, ty, tz)
         w = 1.0 if touch else 0.0
         fx = (n_tot * nx + tx) * w
         fy = (n_tot * ny + ty) * w
