@@ -200,7 +200,7 @@ def test_spec_errors_are_one_clear_line(change, words):
 
 def test_named_triaxial_programmes():
     """Each programme runs on its series, at its levels, on its branch, as its own step kind."""
-    from beadpack.study.plan import build_plan
+    from beadpack.study.plan import build_plan, submission_order
 
     spec = parse_spec({
         **BASE, "series": ["A", "D"], "pressure": {"levels": [1e4, 1e5, 1e4]},
@@ -219,6 +219,13 @@ def test_named_triaxial_programmes():
     two = parse_spec({**BASE, "series": ["A", "D"], "samples": 2})
     order = [(t["sample"], t["series"]) for t in build_plan(two) if t["kind"] == "prep"]
     assert order == [(1, "A"), (1, "D"), (2, "A"), (2, "D")]
+    # the runner submits the series with the most steps left first, still sample by sample
+    plan = build_plan(two)
+    done = {t["id"] for t in plan if t["series"] == "A" and t["sample"] == 1 and t["level"] == 0}
+    first = [(t["sample"], t["series"]) for t in submission_order(plan, done)]
+    assert first[0] == (1, "D") and first.index((1, "A")) > first.index((1, "D"))  # plan order has A first
+    assert first.index((2, "A")) > max(k for k, s in enumerate(first) if s[0] == 1)
+    assert [t["id"] for t in submission_order(plan, set())][0] == plan[0]["id"]  # a tie keeps the plan order
 
 
 def test_units_and_normalised_values():

@@ -1,4 +1,4 @@
-"""The plan of a campaign: every sample's chain of steps, in submission order.
+"""The plan of a campaign: every sample's chain of steps, and the order the runner submits them in.
 
 :func:`build_plan` turns a :class:`~beadpack.study.spec.CampaignSpec` into a list of task dicts,
 one per step: per series and sample, the preparation (``L00_prep``; A, A0 and C of a sample start from one
@@ -7,7 +7,8 @@ each pressure level
 the pressure step (``LNN_pressure``, which needs the previous state) and the level's measurements
 (:meth:`~beadpack.study.spec.CampaignSpec.measurements`, which need only that level's state).  A
 task is JSON-able (it pickles to any worker) and names its record and state files relative to the
-output folder, so the plan alone says which steps are done.
+output folder, so the plan alone says which steps are done.  :func:`submission_order` sorts the steps left
+for the runner: sample-major, the longest chains first.
 """
 
 from __future__ import annotations
@@ -64,3 +65,18 @@ def build_plan(spec: CampaignSpec) -> list[dict]:
                 for kind in spec.measurements(series, P, branch):
                     step(kind, lev, [prev], P, branch, st)
     return plan
+
+
+def submission_order(plan: list[dict], done: set) -> list[dict]:
+    """The steps not yet done, in the order the runner submits them when ready.
+
+    Sample-major, as :func:`build_plan`; within a sample, the series with the most steps left go first. That
+    is longest-chain-first list scheduling: a series whose chain is long (D: 21 levels and its triaxial
+    programme) starts at once, instead of waiting until the short chains ahead of it in the plan have
+    drained, and so the campaign's last step comes sooner. The order never changes what a step computes.
+    """
+    pending = [t for t in plan if t["id"] not in done]
+    left: dict[tuple, int] = {}
+    for t in pending:
+        left[(t["series"], t["sample"])] = left.get((t["series"], t["sample"]), 0) + 1
+    return sorted(pending, key=lambda t: (t["sample"], -left[(t["series"], t["sample"])]))  # stable: plan order

@@ -44,7 +44,7 @@ from beadpack.core.errors import ParameterError
 from beadpack.core.validate import check_grain_count, check_output_path
 from beadpack.study.archive import done_steps
 from beadpack.study.executors import _make_executor, check_executor_options, oversubscription
-from beadpack.study.plan import _sample_dir, build_plan
+from beadpack.study.plan import _sample_dir, build_plan, submission_order
 from beadpack.study.spec import _STATE_KINDS, CampaignError, CampaignSpec, read_spec, spec_hash
 from beadpack.study.steps import _run_step, code_fingerprint
 from beadpack.study.tables import write_tables
@@ -338,7 +338,7 @@ def _drive(ex, plan: list[dict], done: set, out: Path, log: _Log, spec: Campaign
     """Submit every ready step, keep up to the executor's slots busy, until all are done or blocked."""
     from contextlib import nullcontext
 
-    pending = [t for t in plan if t["id"] not in done]
+    pending = submission_order(plan, done)
     running: dict[Any, dict] = {}
     failed: list[tuple[str, str]] = []
     dead: set[str] = set()
@@ -348,7 +348,7 @@ def _drive(ex, plan: list[dict], done: set, out: Path, log: _Log, spec: Campaign
     limit = max(ex.slots, 1) * 2  # keep the queue a little ahead of the workers
     with ctx:
         while pending or running:
-            # submit ready steps in plan order
+            # submit ready steps in submission order (sample-major, the longest chains first)
             still = []
             for t in pending:
                 if any(n in dead for n in t["needs"]):
