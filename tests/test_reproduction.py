@@ -52,6 +52,39 @@ def test_range_ratio_compare_exponent():
     assert evaluate(_claim(kind="trend", quantity="G", relation="increasing", P=None), t).verdict == MATCH
 
 
+def _contrast(**kw) -> dict:
+    base = {"kind": "contrast", "quantity": "G", "series": "A", "other": {"series": "D"}, "P": None, "value": None,
+            "combine": "ratio", "levels": "mean", "tolerance": 0.0}  # fmt: skip
+    return _claim(**{**base, **kw})
+
+
+def test_contrast_between_series_and_within_rows():
+    """G_D = G_A/2 and Φ_D = Φ_A − 0.04 at every level of every sample; both grow as P^0.4."""
+    t = _tables()
+    ratio = evaluate(_contrast(value=2.0, tolerance=1e-9), t)
+    assert ratio.verdict == MATCH and ratio.measured.startswith("2 ")
+    assert evaluate(_contrast(value=2.1), t).verdict == DIFFERS
+    diff = _contrast(quantity="phi", combine="difference", value=0.04, tolerance=1e-9)
+    assert evaluate(diff, t).verdict == MATCH
+    # the worst level against a band: every level's ratio is 2
+    assert evaluate(_contrast(levels="worst", low=1.9, high=2.1), t).verdict == MATCH
+    assert evaluate(_contrast(levels="worst", low=1.0, high=1.5), t).verdict == DIFFERS
+    # the same exponent on both sides; a flat ratio has no trend
+    assert evaluate(_contrast(levels="exponent", combine="difference", value=0.0, tolerance=1e-9), t).verdict == MATCH
+    assert evaluate(_contrast(levels="trend", high=-0.01), t).verdict == DIFFERS
+    # within the same rows: B/G against G/G, series by series
+    rows = _contrast(quantity="B", quantity2="G", other={"quantity": "G", "quantity2": "G"}, value=2.0, tolerance=1e-9)
+    assert evaluate(rows, t).verdict == MATCH
+    assert evaluate(_contrast(other={"series": "Z"}), t).verdict == UNTESTED
+
+
+def test_correlation_of_two_columns():
+    t = _tables()
+    rho = _claim(kind="correlation", quantity="B", x="G", P=None, value=None, low=0.99)
+    assert evaluate(rho, t).verdict == MATCH  # B = 2G: ranks agree exactly
+    assert evaluate({**rho, "low": None, "high": -0.5}, t).verdict == DIFFERS
+
+
 def test_missing_data_is_not_tested():
     t = _tables()
     assert evaluate(_claim(series="Z"), t).verdict == UNTESTED
@@ -72,7 +105,8 @@ def test_shipped_claims_load():
     kinds = {it["kind"] for it in data["items"]}
     assert len(data["items"]) >= 40
     assert sum(it["kind"] != "claim" for it in data["items"]) >= 40
-    assert kinds <= {"value", "range", "ratio", "compare", "exponent", "zero", "trend", "claim"}
+    assert kinds <= {"value", "range", "ratio", "compare", "exponent", "zero", "trend", "contrast", "correlation",
+                     "claim"}  # fmt: skip
 
 
 @pytest.mark.skipif(not (TABLES / "results.csv").is_file(), reason="no committed campaign tables")

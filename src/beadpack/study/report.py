@@ -6,6 +6,13 @@ measures each one on the tidy tables of a campaign (``results``, ``triaxial``) a
 :func:`render` writes the Markdown.  Nothing in the report is typed by hand: rebuilding it from the same
 tables gives the same bytes (``tests/test_reproduction.py`` checks the committed one).
 
+Kinds of statement.  ``value``, ``range`` and ``ratio`` (of two columns): per-sample values at a level or
+over a pressure range; ``compare``: one quantity in two series, by a relation; ``exponent``, ``zero`` and
+``trend``: fitted over the levels, bootstrapped over samples; ``contrast``: one selection against another
+(``other`` replaces its series, branch, variant or quantities), level by level, combined by ``combine``
+(ratio, difference, excess_error) and reduced by ``levels`` (mean, worst, trend, exponent); ``correlation``:
+the Spearman rank correlation of ``quantity`` with ``x`` over the states; ``claim``: qualitative, untested.
+
 Verdicts.  *match*: the measured mean is within the paper's tolerance widened by twice the standard error
 of the mean over samples (or the bootstrap s.d. of a fitted value); *differs*: outside it; *not tested*:
 the tables lack the data, or the statement is qualitative.  The rule is printed in the report.
@@ -154,8 +161,8 @@ def _select(tables: dict, c: dict):
     br = c.get("branch") or "up"
     if br != "both" and "branch" in d.columns:
         d = d[d["branch"] == br]
-    if c.get("programme") and "programme" in d.columns:
-        d = d[d["programme"] == c["programme"]]
+    if c.get("programme") and "programme" in d.columns:  # one table name, or several that run the same test
+        d = d[d["programme"].isin(_as_list(c["programme"]))]
     return d, ""
 
 
@@ -208,10 +215,11 @@ def _measured(m: float, sd: float) -> str:
 
 def _paper_text(c: dict) -> str:
     kind = c["kind"]
-    if kind in ("value", "exponent", "zero") or (kind == "ratio" and c.get("value") is not None):
+    banded = ("range", "ratio", "contrast", "correlation")  # a value, or else a band [low, high]
+    if kind in ("value", "exponent", "zero") or (kind in banded and c.get("value") is not None):
         u = c.get("uncertainty")
         return _fmt(c["value"]) + (f" ± {_fmt(u)}" if u is not None else "")
-    if kind in ("range", "ratio"):
+    if kind in banded:
         lo, hi = c.get("low"), c.get("high")
         return f"[{_fmt(lo) if lo is not None else '−∞'}, {_fmt(hi) if hi is not None else '∞'}]"
     if kind == "compare":
@@ -231,6 +239,116 @@ def _lowest(c: dict) -> int | None:
         return int(c["lowest"])
     m = re.search(r"(\d+)\s+(lowest|leftmost|smallest)", str(c.get("fit") or ""))
     return int(m.group(1)) if m else None
+
+
+#: how a contrast combines the two sides' level means a and b
+_COMBINE = {
+    "ratio": lambda a, b: a / b,
+    "difference": lambda a, b: a - b,
+    "excess_error": lambda a, b: np.abs(a - 1.0) - np.abs(b - 1.0),  # |a − 1| − |b − 1|, a and b ratios to the exact
+}
+#: how a contrast reduces its per-level values to one number
+_LEVELS = ("mean", "worst", "trend", "exponent")
+
+
+def _band(c: dict) -> tuple[float, float]:
+    lo = -math.inf if c.get("low") is None else float(c["low"])
+    hi = math.inf if c.get("high") is None else float(c["high"])
+    return lo, hi
+
+
+def _level_key(P) -> np.ndarray:
+    """Levels of two selections are the same pressure when their log10 agree to 1e-3 (up and down grids)."""
+    return np.round(np.log10(np.asarray(P, float)), 3)
+
+
+def _side(tables: dict, c: dict, over: dict):
+    """One side of a contrast: the rows of ``c`` with the fields of ``over`` replaced; columns series, sample,
+    P_target, _v (the quantity, or quantity/quantity2), _key (the level)."""
+    cc = {**c, **over}
+    if "quantity" in over and "quantity2" not in over:
+        cc["quantity2"] = None
+    d, why = _select(tables, cc)
+    if d is None:
+        return None, why
+    series = _as_list(cc.get("series"))
+    if series is not None:
+        d = d[d["series"].isin(series)]
+    d = _at_pressure(d, cc.get("P")) if cc.get("P") is not None else _in_range(d, cc.get("P_low"), cc.get("P_high"))
+    q, q2 = cc["quantity"], cc.get("quantity2")
+    for col in (q, q2):
+        if col is not None and col not in d.columns:
+            return None, f"no column {col}"
+    if d.empty:
+        return None, f"no data for series {_series_text(series)}" + (" at this pressure" if cc.get("P") else "")
+    v = d[q].astype(float) if q2 is None else d[q].astype(float) / d[q2].astype(float)
+    out = d[["series", "sample", "P_target"]].assign(_v=v.to_numpy(), _key=_level_key(d["P_target"]))
+    return out[np.isfinite(out["_v"])], ""
+
+
+def _columns(d, c: dict):
+    """The columns a fitted statistic reads: a bootstrap then copies a few columns per replicate, not all."""
+    keep = ("series", "sample", "branch", "level", "P_target", c.get("quantity"), c.get("x"))
+    return d[[k for k in dict.fromkeys(keep) if k is not None and k in d.columns]]
+
+
+def _contrast_stat(c: dict):
+    """Statistic of a ``contrast``: the two sides' level means combined per level (``combine``), then reduced
+    over the levels (``levels``): their mean, the worst level against the band, the slope against log10 P,
+    or (``exponent``) the difference of the two sides' log-log slopes against P.  When both sides hold the
+    same series, levels are matched series by series (``_grp``)."""
+    combine, levels = _COMBINE[c.get("combine") or "ratio"], c.get("levels") or "mean"
+    lo, hi = _band(c)
+
+    def stat(df) -> float:
+        from beadpack.study.stats import fit_line
+
+        m1 = df[df["_side"] == 1].groupby(["_grp", "_key"])["_v"].mean()
+        m2 = df[df["_side"] == 2].groupby(["_grp", "_key"])["_v"].mean()
+        if levels == "exponent":
+            slopes = []
+            for m in (m1, m2):
+                m = m[m > 0]
+                logP = np.log(10.0) * m.index.get_level_values("_key").to_numpy()
+                slopes.append(fit_line(logP, np.log(m.to_numpy()))[1])
+            return slopes[0] - slopes[1]
+        common = m1.index.intersection(m2.index)
+        if common.empty:
+            raise ParameterError("the two sides share no pressure level")
+        r = np.asarray(combine(m1[common].to_numpy(), m2[common].to_numpy()), float)
+        if levels == "mean":
+            return float(np.mean(r))
+        if levels == "trend":
+            return fit_line(common.get_level_values("_key").to_numpy(), r)[1]
+        outside = np.maximum(lo - r, r - hi)  # > 0 outside the band; the worst level is the largest
+        return float(r[int(np.argmax(outside))])
+
+    return stat
+
+
+def _contrast(tables: dict, c: dict):
+    """The table a contrast is bootstrapped on (both sides, tagged ``_side``), or (None, why)."""
+    import pandas as pd
+
+    if (c.get("levels") or "mean") not in _LEVELS or (c.get("combine") or "ratio") not in _COMBINE:
+        raise ParameterError(f"claim {c['id']}: levels must be one of {_LEVELS} and combine one of {sorted(_COMBINE)}")
+    other = c.get("other") or {}
+    a, why_a = _side(tables, c, {})
+    b, why_b = _side(tables, c, other)
+    if a is None or b is None:
+        return None, why_a or why_b
+    both = pd.concat([a.assign(_side=1), b.assign(_side=2)], ignore_index=True)
+    # the same series on both sides: compare series by series (its branches, variants or quantities), then pool
+    return both.assign(_grp=both["series"] if "series" not in other else ""), ""
+
+
+def _contrast_note(c: dict) -> str:
+    other = c.get("other") or {}
+    side2 = ", ".join(f"{k} {_series_text(v) if k == 'series' else v}" for k, v in other.items())
+    what = {"ratio": "ratio", "difference": "difference", "excess_error": "|a−1| − |b−1|"}[c.get("combine") or "ratio"]
+    how = {"mean": "mean over levels", "worst": "worst level", "trend": "slope against log10 P",
+           "exponent": "difference of the log-log slopes against P"}[c.get("levels") or "mean"]  # fmt: skip
+    return f"{what} of level means, a: series {_series_text(c.get('series'))}, b: {side2 or 'the same rows'}; {how}"
 
 
 def evaluate(c: dict, tables: dict) -> Row:
@@ -262,7 +380,7 @@ def evaluate(c: dict, tables: dict) -> Row:
                 stat = linear_zero(c["x"], c["quantity"], lowest=_lowest(c))
             else:
                 stat = power_exponent(c["quantity"])
-            est = bootstrap(d.dropna(subset=[c["quantity"]]), stat)
+            est = bootstrap(_columns(d, c).dropna(subset=[c["quantity"]]), stat)
         except (ParameterError, KeyError) as exc:
             return row(note=f"cannot fit: {exc}")
         spread = est.sd if math.isfinite(est.sd) else 0.0
@@ -273,6 +391,38 @@ def evaluate(c: dict, tables: dict) -> Row:
                        "log-log slope against P; bootstrap over samples")  # fmt: skip
         ok = abs(est.value - float(c["value"])) <= tol + 2.0 * spread
         return row(meas, est.n_samples, MATCH if ok else DIFFERS, "bootstrap over samples (s.d.)")
+    if kind in ("contrast", "correlation"):
+        if kind == "contrast":
+            d, why = _contrast(tables, c)
+            if d is None:
+                return row(note=why)
+            stat = _contrast_stat(c)
+            note = _contrast_note(c)
+        else:  # Spearman rank correlation of quantity with x over every state of the series
+            from scipy.stats import spearmanr
+
+            if series is not None:
+                d = d[d["series"].isin(series)]
+            d = _in_range(d, c.get("P_low"), c.get("P_high")).dropna(subset=[c["quantity"], c["x"]])
+            if len(d) < 3:
+                return row(note=f"no data for series {_series_text(series)}")
+
+            def stat(df, _q=c["quantity"], _x=c["x"]) -> float:
+                return float(spearmanr(df[_x], df[_q]).statistic)
+
+            note = f"Spearman rank correlation of {c['quantity']} with {c['x']} over {len(d)} states"
+        try:
+            est = bootstrap(d if kind == "contrast" else _columns(d, c), stat)
+        except (ParameterError, KeyError) as exc:
+            return row(note=f"cannot measure: {exc}")
+        spread = est.sd if math.isfinite(est.sd) else 0.0
+        if c.get("value") is not None:
+            ok = abs(est.value - float(c["value"])) <= tol + 2.0 * spread
+        else:
+            lo, hi = _band(c)
+            ok = lo - tol - 2.0 * spread <= est.value <= hi + tol + 2.0 * spread
+        return row(_measured(est.value, est.sd), est.n_samples, MATCH if ok else DIFFERS,
+                   f"{note}; bootstrap over samples (s.d.)")  # fmt: skip
     if kind == "compare":
         d2 = _at_pressure(d, c.get("P"))
         da, db = d2[d2["series"].isin(series or [])], d2[d2["series"].isin(_as_list(c.get("series2")) or [])]

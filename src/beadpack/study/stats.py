@@ -44,30 +44,42 @@ class Estimate:
         return asdict(self)
 
 
-def _resample(df, rng: np.random.Generator, by: str = "series", unit: str = "sample"):
-    import pandas as pd
-
-    parts = []
+def _sample_rows(df, by: str = "series", unit: str = "sample") -> list[list[np.ndarray]]:
+    """Row positions of every sample, per group of ``by`` (both in order of first appearance); ``df`` has a
+    RangeIndex."""
+    groups = []
     for _, g in df.groupby(by, sort=False):
-        ids = g[unit].unique()
-        drawn = rng.choice(ids, size=ids.size, replace=True)
-        for k, s in enumerate(drawn):
-            parts.append(g[g[unit] == s].assign(**{unit: k}))
-    return pd.concat(parts, ignore_index=True)
+        pos, codes = g.index.to_numpy(), g[unit].to_numpy()
+        groups.append([pos[codes == s] for s in g[unit].unique()])
+    return groups
+
+
+def _resample(df, rng: np.random.Generator, groups: list[list[np.ndarray]], unit: str = "sample"):
+    """Draw, within each group, as many samples as it has, with replacement; they are renumbered 0, 1, …"""
+    take, label = [], []
+    for rows in groups:
+        for k, j in enumerate(rng.choice(len(rows), size=len(rows), replace=True)):
+            take.append(rows[j])
+            label.append(np.full(rows[j].size, k))
+    out = df.iloc[np.concatenate(take)].reset_index(drop=True)
+    out[unit] = np.concatenate(label)
+    return out
 
 
 def bootstrap(df, statistic: Callable, *, n_boot: int = N_BOOT, seed: int = 0, by: str = "series") -> Estimate:
     """``statistic(df) -> float`` on the table and on ``n_boot`` resamplings of its samples (per ``by``)."""
     if df is None or len(df) == 0:
         raise ParameterError("bootstrap: the table is empty")
+    df = df.reset_index(drop=True)
     value = float(statistic(df))
     n_samples = int(df.groupby(by)["sample"].nunique().min())
     reps = []
     if n_samples >= 2:
         rng = np.random.default_rng(seed)
+        groups = _sample_rows(df, by)
         for _ in range(n_boot):
             try:
-                v = float(statistic(_resample(df, rng, by)))
+                v = float(statistic(_resample(df, rng, groups)))
             except (ParameterError, ValueError, np.linalg.LinAlgError, ZeroDivisionError):
                 continue
             if math.isfinite(v):
