@@ -85,6 +85,27 @@ def test_correlation_of_two_columns():
     assert evaluate({**rho, "low": None, "high": -0.5}, t).verdict == DIFFERS
 
 
+def test_unloading_branches_become_rows_and_the_nearest_is_chosen():
+    import json
+
+    from beadpack.study.report import unloading_points
+
+    tri = pd.DataFrame([{"series": "D", "programme": "unloading", "branch": "up", "variant": "standard", "sample": s,
+                         "P_target": 1e5, "unloading": json.dumps([
+                             {"eps1_start": 1e-5, "q_reversal_over_P": 0.02, "irreversible_fraction": 0.1 * s},
+                             {"eps1_start": 1e-4, "q_reversal_over_P": 0.15, "irreversible_fraction": 0.4 * s}])}
+                        for s in (1, 2)])  # fmt: skip
+    points = unloading_points(tri)
+    assert len(points) == 4 and set(points["sample"]) == {1, 2}
+    t = {"results": _tables()["results"], "unloading": points}
+    c = _claim(table="unloading", series="D", P=1e5, quantity="irreversible_fraction", tolerance=1e-9,
+               nearest={"q_reversal_over_P": 0.1})  # fmt: skip
+    row = evaluate({**c, "value": 0.6}, t)  # (0.4 + 0.8)/2, the branches reversed nearest q/σ₃ = 0.1
+    assert row.verdict == MATCH and row.n_samples == 2
+    assert evaluate({**c, "value": 0.15}, t).verdict == DIFFERS  # the first branches' mean
+    assert unloading_points(None) is None
+
+
 def test_missing_data_is_not_tested():
     t = _tables()
     assert evaluate(_claim(series="Z"), t).verdict == UNTESTED

@@ -6,6 +6,8 @@ Used by :mod:`beadpack.study.figures` (Figs. 1–11, ν*) and :mod:`beadpack.stu
 
 from __future__ import annotations
 
+import textwrap
+
 import numpy as np
 
 #: line/marker style of every series (paper's colours, Fig. 2 caption)
@@ -22,6 +24,8 @@ SERIES_STYLE: dict[str, dict] = {
 SERIES_ORDER = ["A", "A0", "B", "C", "D", "Z"]
 #: look of the experimental references
 EXP_STYLE = {"color": "tab:blue", "alpha": 0.12}
+#: legend labels wrap at this many characters
+LEGEND_WIDTH = 34
 
 
 class Skip(Exception):
@@ -66,11 +70,13 @@ def log_x(ax, xlabel: str = "P (Pa)") -> None:
 
 
 def finish(ax, legend: bool = True) -> None:
-    """Grid, and the legend outside the axes, so that no legend hides data."""
+    """Grid, and the legend outside the axes, so that no legend hides data.  Long labels are wrapped: one
+    wide entry would otherwise squeeze the axes (the lab shapes of Fig. 2)."""
     if legend:
-        handles, _ = ax.get_legend_handles_labels()
+        handles, labels = ax.get_legend_handles_labels()
         if handles:
-            ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
+            labels = ["\n".join(textwrap.fill(line, LEGEND_WIDTH) for line in lab.split("\n")) for lab in labels]
+            ax.legend(handles, labels, fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
     ax.grid(True, which="both", alpha=0.25)
 
 

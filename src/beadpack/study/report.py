@@ -79,7 +79,8 @@ def load_claims(path: str | Path | None = None) -> dict:
 
 
 def read_tables(folder: str | Path) -> dict:
-    """The campaign tables of a folder (``NAME.parquet`` or ``NAME.csv``); absent ones are None."""
+    """The campaign tables of a folder (``NAME.parquet`` or ``NAME.csv``); absent ones are None.  Derived:
+    ``unloading``, one row per unloading branch (:func:`unloading_points`)."""
     from beadpack.study.tables import read_table
 
     folder = Path(folder)
@@ -88,7 +89,25 @@ def read_tables(folder: str | Path) -> dict:
     out = {name: read_table(folder, name) for name in TABLES}
     if out["results"] is None:
         raise ParameterError(f"results = {folder} holds no results.csv or results.parquet")
+    out["unloading"] = unloading_points(out["triaxial"])
     return out
+
+
+def unloading_points(triaxial):
+    """One row per unloading branch of the triaxial tests (Fig. 16): the test's series, sample, programme,
+    branch and P_target, and the branch's record (``unloading_slope_over_E``, ``irreversible_fraction``,
+    ``q_reversal_over_P``, ...); None when no test unloaded."""
+    import pandas as pd
+
+    if triaxial is None or "unloading" not in triaxial.columns:
+        return None
+    keys = [k for k in ("series", "sample", "programme", "branch", "P_target", "variant") if k in triaxial.columns]
+    rows = []
+    for _, t in triaxial.dropna(subset=["unloading"]).iterrows():
+        points = json.loads(t["unloading"]) if isinstance(t["unloading"], str) else list(t["unloading"])
+        rows += [{**{k: t[k] for k in keys}, **{k: v for k, v in p.items() if not isinstance(v, list | dict)}}
+                 for p in points]  # fmt: skip
+    return pd.DataFrame(rows) if rows else None
 
 
 def export_tables(campaign: str | Path, out_dir: str | Path, *, force: bool = False) -> list[str]:
@@ -184,8 +203,20 @@ def _in_range(d, lo: float | None, hi: float | None):
     return d
 
 
+def _nearest(d, c: dict):
+    """``nearest = {column: value}``: per sample, the row whose column is nearest the value (in log)."""
+    if not c.get("nearest") or d.empty:
+        return d
+    ((col, target),) = c["nearest"].items()
+    if col not in d.columns:
+        return d.iloc[0:0]
+    dist = np.abs(np.log(d[col].astype(float).abs() / float(target)))
+    return d.loc[dist.groupby(d["sample"]).idxmin().to_numpy()]
+
+
 def _values(d, c: dict):
     """Per-sample values of the quantity (a ratio for kind ``ratio``), averaged over the chosen levels."""
+    d = _nearest(d, c)
     q, q2 = c["quantity"], c.get("quantity2")
     for col in (q, q2):
         if col is not None and col not in d.columns:
@@ -215,8 +246,8 @@ def _measured(m: float, sd: float) -> str:
 
 def _paper_text(c: dict) -> str:
     kind = c["kind"]
-    banded = ("range", "ratio", "contrast", "correlation")  # a value, or else a band [low, high]
-    if kind in ("value", "exponent", "zero") or (kind in banded and c.get("value") is not None):
+    banded = ("range", "ratio", "contrast", "correlation", "exponent")  # a value, or else a band [low, high]
+    if kind in ("value", "zero") or (kind in banded and c.get("value") is not None):
         u = c.get("uncertainty")
         return _fmt(c["value"]) + (f" ± {_fmt(u)}" if u is not None else "")
     if kind in banded:
@@ -389,7 +420,11 @@ def evaluate(c: dict, tables: dict) -> Row:
             ok = (est.value > 0) if c.get("relation") == "increasing" else (est.value < 0)
             return row(f"slope {meas}", est.n_samples, MATCH if ok else DIFFERS,
                        "log-log slope against P; bootstrap over samples")  # fmt: skip
-        ok = abs(est.value - float(c["value"])) <= tol + 2.0 * spread
+        if c.get("value") is not None:
+            ok = abs(est.value - float(c["value"])) <= tol + 2.0 * spread
+        else:  # an exponent's band (e.g. below a laboratory's)
+            lo, hi = _band(c)
+            ok = lo - tol - 2.0 * spread <= est.value <= hi + tol + 2.0 * spread
         return row(meas, est.n_samples, MATCH if ok else DIFFERS, "bootstrap over samples (s.d.)")
     if kind in ("contrast", "correlation"):
         if kind == "contrast":
