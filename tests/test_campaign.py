@@ -327,6 +327,9 @@ def test_examples_are_valid():
     assert max(p for p, _ in paper.levels("A")) == pytest.approx(1e8)
     quick = load_spec(root / "quick.toml")
     assert len(quick.series) == 2 and quick.samples == 2
+    large = load_spec(root / "large.toml")  # #17: one packing of 100 000 beads, prepared where the gas jams fast
+    assert large.n == 100_000 and large.prep_pressure("A") == pytest.approx(1e6)
+    assert large.protocol["gas_finish"] == "minimise"
 
 
 def test_cli_style_exit_on_bad_spec(tmp_path):
