@@ -716,3 +716,23 @@ def test_unloaded_mechanism_is_deflated_and_a_loaded_one_raises():
     # a load with a component along the mechanism: a singular backbone
     with pytest.raises(SingularBackbone, match="coupling to the loads"):
         _mechanism_check(K, Solver(), pinv @ (K @ z), z, sysm, red, 1.0, loads + 0.1 * m[:, None], [])
+
+
+@pytest.mark.skipif(not HAVE_CHOLMOD, reason="scikit-sparse not installed")
+def test_gmres_preconditioned_by_a_singular_block_still_solves():
+    """The geometric path's K⁽¹⁾ preconditioner may hold a floppy mode that K⁽²⁾ stiffens: it is factorised
+    with a tiny shift instead of failing, and GMRES on the full matrix solves to its tolerance."""
+    from beadpack.elastic.solvers import _GMRESSolver
+
+    n = 60
+    lap = sp.diags([-np.ones(n - 1), 2.0 * np.ones(n), -np.ones(n - 1)], [-1, 0, 1]).tolil()
+    lap[7, :] = 0.0
+    lap[:, 7] = 0.0  # DOF 7 carries no K⁽¹⁾ stiffness: a null mode of the preconditioner
+    pre = sp.csr_matrix(lap)
+    K = (pre + sp.diags(np.linspace(1e-3, 2e-3, n)) + 1e-4 * sp.random(n, n, 0.05, random_state=1)).tocsr()
+    groups = np.arange(n) // 3
+    with pytest.raises(Exception, match="positive definite"):
+        _GMRESSolver(K, groups, "cholmod", pre)
+    b = np.random.default_rng(0).standard_normal(n)
+    x = _GMRESSolver(K, groups, "cholmod", pre, shift=1e-12).solve(b)
+    assert np.linalg.norm(K @ x - b) <= 1e-9 * np.linalg.norm(b)

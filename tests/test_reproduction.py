@@ -106,6 +106,16 @@ def test_unloading_branches_become_rows_and_the_nearest_is_chosen():
     assert unloading_points(None) is None
 
 
+def test_a_sample_still_running_is_left_out_of_a_range_average():
+    t = _tables()
+    r = t["results"]
+    running = r[~((r["sample"] == 3) & (r["level"] > 1))]  # sample 3 has only its first level
+    whole = r[(r["sample"] < 3) & (r["series"] == "A")].groupby("sample")["G"].mean().mean()  # 1 and 2, all levels
+    c = _claim(quantity="G", P=None, P_low=1e4, P_high=1e6, value=whole, tolerance=1e-6 * whole)
+    row = evaluate(c, {"results": running, "triaxial": None})
+    assert row.verdict == MATCH and row.n_samples == 2
+
+
 def test_missing_data_is_not_tested():
     t = _tables()
     assert evaluate(_claim(series="Z"), t).verdict == UNTESTED

@@ -391,7 +391,12 @@ def moduli(
             slv = _Refined(slv, red.K)
     else:
         slv = _GMRESSolver(
-            red.K, red.groups, solver.method, red.K_pre, near_null=lambda: _near_null(packing, sysm, red)
+            red.K,
+            red.groups,
+            solver.method,
+            red.K_pre,
+            near_null=lambda: _near_null(packing, sysm, red),
+            shift=1e-12 * kbar,
         )
     rng = np.random.default_rng(solver.seed)
     z = rng.standard_normal(red.K.shape[0])

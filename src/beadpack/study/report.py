@@ -214,9 +214,19 @@ def _nearest(d, c: dict):
     return d.loc[dist.groupby(d["sample"]).idxmin().to_numpy()]
 
 
+def _complete_samples(d):
+    """Over several levels, only the samples of a series that have all of its levels there: a sample still
+    running would otherwise average its early levels against the others' whole range."""
+    if d.empty or not {"series", "sample", "P_target"} <= set(d.columns) or d["P_target"].nunique() < 2:
+        return d
+    levels = d.groupby("series")["P_target"].transform("nunique")
+    have = d.groupby(["series", "sample"])["P_target"].transform("nunique")
+    return d[have == levels]
+
+
 def _values(d, c: dict):
     """Per-sample values of the quantity (a ratio for kind ``ratio``), averaged over the chosen levels."""
-    d = _nearest(d, c)
+    d = _complete_samples(_nearest(d, c))
     q, q2 = c["quantity"], c.get("quantity2")
     for col in (q, q2):
         if col is not None and col not in d.columns:
