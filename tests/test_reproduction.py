@@ -6,6 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from beadpack.core.errors import ParameterError
 from beadpack.study.report import DIFFERS, MATCH, UNTESTED, build_report, evaluate, load_claims, render
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -76,6 +77,8 @@ def test_contrast_between_series_and_within_rows():
     rows = _contrast(quantity="B", quantity2="G", other={"quantity": "G", "quantity2": "G"}, value=2.0, tolerance=1e-9)
     assert evaluate(rows, t).verdict == MATCH
     assert evaluate(_contrast(other={"series": "Z"}), t).verdict == UNTESTED
+    with pytest.raises(ParameterError, match="difference only"):
+        evaluate(_contrast(levels="exponent", combine="ratio"), t)  # a ratio of slopes is not offered
 
 
 def test_correlation_of_two_columns():

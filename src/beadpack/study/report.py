@@ -373,6 +373,8 @@ def _contrast(tables: dict, c: dict):
 
     if (c.get("levels") or "mean") not in _LEVELS or (c.get("combine") or "ratio") not in _COMBINE:
         raise ParameterError(f"claim {c['id']}: levels must be one of {_LEVELS} and combine one of {sorted(_COMBINE)}")
+    if c.get("levels") == "exponent" and (c.get("combine") or "difference") != "difference":
+        raise ParameterError(f"claim {c['id']}: levels = 'exponent' compares two slopes by their difference only")
     other = c.get("other") or {}
     a, why_a = _side(tables, c, {})
     b, why_b = _side(tables, c, other)
