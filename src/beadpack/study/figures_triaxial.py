@@ -50,8 +50,10 @@ def _threshold_plot(ax, t, col: str, series: list[str]) -> list[str]:
         g = d.groupby("P_target")[col]
         P, m, sd = g.mean().index.to_numpy(), g.mean().to_numpy(), g.std(ddof=1).to_numpy()
         st = style(s)
+        k = d.dropna(subset=[col]).groupby("P_target")["sample"].nunique()  # a running sample has fewer levels
+        n_s = f"{k.min()}" if k.min() == k.max() else f"{k.min()}–{k.max()}"
         ax.errorbar(P, m, yerr=sd, color=st["color"], marker=st["marker"], mfc=st["mfc"], ls="-", ms=5, capsize=2,
-                    lw=1, label=f"{s} ({d['sample'].nunique()} samples)")  # fmt: skip
+                    lw=1, label=f"{s} ({n_s} samples)")  # fmt: skip
         if P.size >= 2:
             est = bootstrap(d.dropna(subset=[col]), power_exponent(col))
             sd_s = f" ± {est.sd:.2f}" if np.isfinite(est.sd) else ""
