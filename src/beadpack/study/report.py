@@ -195,6 +195,14 @@ def _at_pressure(d, P: float | None):
     return d[np.isclose(d["P_target"], levels[k], rtol=1e-9)]
 
 
+def _pick(d, c: dict):
+    """The rows of the claim's series at its level ``P``, or over its range ``P_low``–``P_high``."""
+    series = _as_list(c.get("series"))
+    if series is not None:
+        d = d[d["series"].isin(series)]
+    return _at_pressure(d, c.get("P")) if c.get("P") is not None else _in_range(d, c.get("P_low"), c.get("P_high"))
+
+
 def _in_range(d, lo: float | None, hi: float | None):
     if lo is not None:
         d = d[d["P_target"] >= lo / LEVEL_FACTOR]
@@ -313,9 +321,7 @@ def _side(tables: dict, c: dict, over: dict):
     if d is None:
         return None, why
     series = _as_list(cc.get("series"))
-    if series is not None:
-        d = d[d["series"].isin(series)]
-    d = _at_pressure(d, cc.get("P")) if cc.get("P") is not None else _in_range(d, cc.get("P_low"), cc.get("P_high"))
+    d = _pick(d, cc)
     q, q2 = cc["quantity"], cc.get("quantity2")
     for col in (q, q2):
         if col is not None and col not in d.columns:
@@ -485,9 +491,7 @@ def evaluate(c: dict, tables: dict) -> Row:
         ok = ma < mb if c.get("relation") == "<" else ma > mb
         return row(f"{_measured(ma, sa)} vs {_measured(mb, sb)}", min(a.size, b.size), MATCH if ok else DIFFERS)
     # value, range, ratio: per-sample values at a pressure (or averaged over a pressure range)
-    if series is not None:
-        d = d[d["series"].isin(series)]
-    d = _at_pressure(d, c.get("P")) if c.get("P") is not None else _in_range(d, c.get("P_low"), c.get("P_high"))
+    d = _pick(d, c)
     if d.empty:
         return row(note=f"no data for series {_series_text(series)} at this pressure")
     v, why = _values(d, c)
