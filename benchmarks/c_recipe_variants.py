@@ -6,6 +6,12 @@ and tested in small-strain triaxial compression to ε₁ = 1e-4 (as ``threshold_
 state (Φ, z*, x₀) and the two 5 % thresholds, ε₁^elas (q against E* ε₁) and ε_v^elas (ε_v against
 (1 − 2ν*) ε₁), with their ratio: the paper has ε_v first (ratio below 1), the campaign's C has it later.
 
+Beyond the recipe's own fields, it tests what C inherits from A (its gas jammed by the minimiser or 10x
+more slowly), viscous-only final settling, and a vibration of three taps instead of one. Each row gives
+the prepared state's friction mobilization, ⟨|T|/(μN)⟩ and the fraction of contacts above 0.9 μN; the
+variant "tangential forces reset" keeps the default C's network but zeroes its tangential forces and
+equilibrates it again, which tests whether the mobilization sets the order of the two thresholds.
+
     NUMBA_NUM_THREADS=1 python benchmarks/c_recipe_variants.py --n 1000 --seeds 1 2 [--variants default ...]
 """
 
@@ -14,12 +20,19 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from pathlib import Path
 
 import numpy as np
 
+from beadpack.engine.cell import CellControl
+from beadpack.engine.network import ContactNetwork, mobilization
+from beadpack.engine.state import Packing
 from beadpack.experiments.triaxial import triaxial_test
+from beadpack.io.hdf5 import save_packing
 from beadpack.protocols.series import PrepareOptions, prepare
-from beadpack.protocols.vibration import CRecipe
+from beadpack.protocols.sliding import release_sliding
+from beadpack.protocols.stages import GAS_INERTIA, equilibrate
+from beadpack.protocols.vibration import CRecipe, vibrate
 from beadpack.structure.microstructure import analyse
 
 MAX_STRAIN = 1e-4
@@ -32,33 +45,74 @@ VARIANTS = {
     "agitation 10 tau": {"duration": 10.0},
     "agitation mu 0": {"mu_agitation": 0.0},
 }
+#: name -> the one PrepareOptions field changed: what C inherits (A's gas and its settling), and the
+#: damping of every final equilibration (0: viscous only, the paper's dynamics throughout)
+OPTION_VARIANTS = {
+    "A gas by minimiser": {"gas_finish": "minimise"},
+    "A gas 10x slower": {"gas_inertia": GAS_INERTIA / 10},
+    "settle viscous only": {"cundall": 0.0},
+}
+#: name -> number of dilate-agitate-recompress cycles (a vibration of repeated taps, not one)
+TAP_VARIANTS = {"3 taps": 3}
+#: the default C with its tangential forces set to zero, then equilibrated again under P with μ = 0.3:
+#: the same contact network, far less mobilized friction (the test of the mobilization hypothesis)
+RESET_VARIANTS = {"tangential forces reset"}
+ALL_VARIANTS = [*VARIANTS, *OPTION_VARIANTS, *TAP_VARIANTS, *RESET_VARIANTS]
+
+
+def prepare_variant(name: str, n: int, seed: int) -> Packing:
+    """C at PRESSURE for one variant: a recipe field, a preparation option or repeated taps."""
+    opts = PrepareOptions(c_recipe=CRecipe(**VARIANTS.get(name, {})), **OPTION_VARIANTS.get(name, {}))
+    p = prepare("C", n, PRESSURE, seed=seed, options=opts)
+    taps = TAP_VARIANTS.get(name, 1)
+    for tap in range(1, taps):
+        vibrate(p, PRESSURE, opts.c_recipe, seed=1000 * tap + seed, cundall=opts.cundall, inertia=opts.inertia)
+    if name in RESET_VARIANTS:
+        p.tangential[:] = 0.0
+        equilibrate(p, CellControl.isotropic(PRESSURE, inertia=opts.inertia), name="tangential reset",
+                    cundall=opts.cundall, max_steps=opts.max_steps)  # fmt: skip
+    if taps > 1 or name in RESET_VARIANTS:  # as prepare() ends every C: contacts at the Coulomb limit released
+        release_sliding(p, PRESSURE, seed=seed, inertia=opts.inertia)
+    return p
+
+
+def mobilization_stats(p: Packing) -> dict:
+    """⟨|T|/(μN)⟩ and the fractions of force-carrying contacts above 0.9 and 0.99 of the Coulomb limit."""
+    m = mobilization(ContactNetwork.of(p).backbone, p.law.mu)
+    return {"mean_mobilization": float(m.mean()), "above_0.9": float((m > 0.9).mean()),
+            "above_0.99": float((m > 0.99).mean())}  # fmt: skip
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--n", type=int, default=1000)
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2])
-    ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=ALL_VARIANTS)
+    ap.add_argument("--save", help="folder to save each prepared state in (VARIANT_sSEED.h5)")
     args = ap.parse_args()
     rows = []
     print(f"C, n = {args.n}, {PRESSURE:g} Pa, triaxial to eps1 = {MAX_STRAIN:g}")
     print(f"  {'variant':<22} {'seed':>4} {'phi':>6} {'z*':>5} {'x0':>6} {'eps1_elas':>10} {'epsv_elas':>10} "
-          f"{'ratio':>6} {'q/P':>7} {'s':>5}")  # fmt: skip
+          f"{'ratio':>6} {'q/P':>7} {'<mob>':>6} {'>0.9':>6} {'s':>5}")  # fmt: skip
     for name in args.variants:
         for seed in args.seeds:
             t0 = time.perf_counter()
-            opts = PrepareOptions(c_recipe=CRecipe(**VARIANTS[name]))
-            p = prepare("C", args.n, PRESSURE, seed=seed, options=opts)
+            p = prepare_variant(name, args.n, seed)
             st = analyse(p)
+            mob = mobilization_stats(p)
+            if args.save:
+                Path(args.save).mkdir(parents=True, exist_ok=True)
+                save_packing(p, Path(args.save) / f"{name.replace(' ', '_')}_s{seed}.h5")
             rec = triaxial_test(p.copy(), max_strain=MAX_STRAIN)
             wall = time.perf_counter() - t0
             ratio = rec.epsv_elas / rec.eps1_elas
             state = f"{st['phi']:>6.4f} {st['z_star']:>5.2f} {st['x0']:>6.3f}"
             print(f"  {name:<22} {seed:>4d} {state} {rec.eps1_elas:>10.3e} {rec.epsv_elas:>10.3e} {ratio:>6.2f} "
-                  f"{rec.q_elas_over_P:>7.4f} {wall:>5.0f}", flush=True)  # fmt: skip
+                  f"{rec.q_elas_over_P:>7.4f} {mob['mean_mobilization']:>6.3f} {mob['above_0.9']:>6.3f} "
+                  f"{wall:>5.0f}", flush=True)  # fmt: skip
             rows.append({"variant": name, "seed": seed, "n": args.n, "phi": st["phi"], "z_star": st["z_star"],
                          "x0": st["x0"], "eps1_elas": rec.eps1_elas, "epsv_elas": rec.epsv_elas, "ratio": ratio,
-                         "q_elas_over_P": rec.q_elas_over_P, "seconds": wall})  # fmt: skip
+                         "q_elas_over_P": rec.q_elas_over_P, **mob, "seconds": wall})  # fmt: skip
     for name in args.variants:
         r = [x["ratio"] for x in rows if x["variant"] == name]
         print(f"  {name:<22} ratio eps_v/eps1: mean {np.mean(r):.2f} over {len(r)} seeds")

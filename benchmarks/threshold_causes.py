@@ -7,7 +7,9 @@ recorded strain (1e-7 → 1e-8). For each run it prints the two 5 % thresholds, 
 ε_v^elas (ε_v against (1 − 2ν*) ε₁), and their ratio. On the default run it also recomputes the thresholds
 with other references: the slopes through the origin of the first six recorded points instead of E* and ν*
 (simpler than the test's own step-7 fit), and, for ε_v, the elastic volumetric strain of the current stress,
-(1 − 2ν*) q/E*.
+(1 − 2ν*) q/E*. The variant "no sliding (mu inf)" loads the same state with μ = ∞: what nonlinearity is
+left then is the contact network's own, not Coulomb sliding. The "lateral cell inertia" variants make the
+stress-controlled lateral axes 100 and 1000 times heavier (`cell_inertia` 1 → 1e-2, 1e-3), so that they lag.
 
     NUMBA_NUM_THREADS=1 python benchmarks/threshold_causes.py STATE.h5 [STATE.h5 ...]
 """
@@ -16,13 +18,16 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 
 import numpy as np
 
+from beadpack.engine.network import ContactNetwork, mobilization
 from beadpack.experiments.triaxial import triaxial_test
 from beadpack.experiments.triaxial_curves import elastic_threshold
 from beadpack.io.hdf5 import load_packing
+from beadpack.protocols.compression import set_friction
 
 MAX_STRAIN = 1e-4
 #: name -> the one setting changed from the default
@@ -32,7 +37,13 @@ VARIANTS = {
     "4x slower loading": {"growth_time": 4.0},
     "20 points per decade": {"n_points": 61},
     "first strain 1e-8": {"first_strain": 1e-8},
+    "no sliding (mu inf)": {},
+    "lateral cell inertia 1e-2": {"cell_inertia": 1e-2},
+    "lateral cell inertia 1e-3": {"cell_inertia": 1e-3},
 }
+#: variants that change the state's contact law, not the test: with μ = ∞ no contact can slide, so what
+#: is left of the nonlinearity is the network's own (contacts opening and closing, rearrangement)
+FRICTION = {"no sliding (mu inf)": math.inf}
 
 
 def _own_slope(x: np.ndarray, y: np.ndarray, k: int = 6) -> float:
@@ -58,17 +69,23 @@ def definitions(rec) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("states", nargs="+")
+    ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
     args = ap.parse_args()
     rows = []
     for path in args.states:
         p0 = load_packing(path)
         P = float(np.trace(p0.stress()) / 3.0)
-        print(f"\n{path}: n = {p0.n}, P = {P:.4g} Pa")
+        mob = mobilization(ContactNetwork.of(p0).backbone, p0.law.mu)
+        print(f"\n{path}: n = {p0.n}, P = {P:.4g} Pa, friction mobilization <|T|/(mu N)> = {mob.mean():.3f}, "
+              f"{(mob > 0.9).mean():.2%} of the contacts above 0.9 mu N")  # fmt: skip
         head = f"  {'variant':<22} {'eps1_elas':>10} {'epsv_elas':>10} {'ratio':>6}"
         print(f"{head} {'E_init/E*':>9} {'nu_init':>7} {'steps':>7} {'s':>5}")
-        for name, kw in VARIANTS.items():
+        for name in args.variants:
             t0 = time.perf_counter()
-            rec = triaxial_test(p0.copy(), max_strain=MAX_STRAIN, **kw)
+            p = p0.copy()
+            if name in FRICTION:
+                set_friction(p, FRICTION[name])
+            rec = triaxial_test(p, max_strain=MAX_STRAIN, **VARIANTS[name])
             wall = time.perf_counter() - t0
             ratio = rec.epsv_elas / rec.eps1_elas
             e_init = rec.E_init_slope / rec.E_matrix

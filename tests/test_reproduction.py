@@ -1,5 +1,6 @@
 """The reproduction report: its verdicts on synthetic tables, and the committed report against its tables."""
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -125,6 +126,19 @@ def test_missing_data_is_not_tested():
     assert evaluate(_claim(quantity="no_such_column"), t).verdict == UNTESTED
     assert evaluate(_claim(table="triaxial"), t).verdict == UNTESTED
     assert evaluate(_claim(kind="claim"), t).verdict == UNTESTED
+
+
+def test_a_differing_row_points_to_where_it_is_examined(tmp_path):
+    t = _tables()
+    where = ["triaxial.md", "What sets C's order"]
+    assert evaluate(_claim(value=0.60, discussed=where), t).note == (
+        'examined in [triaxial.md](triaxial.md), "What sets C\'s order"'
+    )
+    assert evaluate(_claim(discussed=where), t).note == ""  # a match needs no pointer
+    bad = {"format": "beadpack-paper-claims", "items": [_claim(discussed="triaxial.md")]}
+    (tmp_path / "c.json").write_text(json.dumps(bad), encoding="utf-8")
+    with pytest.raises(ParameterError, match="discussed"):
+        load_claims(tmp_path / "c.json")
 
 
 def test_render_is_deterministic():

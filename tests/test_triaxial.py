@@ -9,7 +9,14 @@ import numpy as np
 import pytest
 
 from beadpack.core.errors import NotEquilibrated, ParameterError
-from beadpack.experiments.triaxial import REFINE_FACTOR, default_inertia, isotropic_cycle, triaxial_test
+from beadpack.experiments.triaxial import (
+    LATERAL_CELL_INERTIA,
+    REFINE_FACTOR,
+    TriaxialCell,
+    default_inertia,
+    isotropic_cycle,
+    triaxial_test,
+)
 from beadpack.experiments.triaxial_curves import elastic_threshold, fit_power_law
 from beadpack.experiments.triaxial_output import triaxial_command
 from beadpack.io.hdf5 import save_packing
@@ -71,6 +78,18 @@ def test_to_dict_keys_and_json(result):
     assert REQUIRED_KEYS <= set(d)
     json.dumps(d)  # plain JSON (None for undefined values)
     assert d["recoverable_fraction"] is None  # no isotropic cycle in this run
+    assert d["settings"]["cell_inertia"] == LATERAL_CELL_INERTIA  # the mass the lateral axes really had
+
+
+def test_cell_inertia_sets_the_mass_of_the_lateral_axes(state):
+    """M_α = Ω m/(L_α² I a) (CellControl.cell_mass): the lateral mass follows ``cell_inertia`` as 1/I.
+
+    The lateral axes once took their mass from a fixed light-cell default, whatever ``cell_inertia`` said.
+    """
+    P = float(np.trace(state.stress()) / 3.0)
+    heavy, light = (TriaxialCell(state.copy(), P, cell_inertia=i).sim.integrator for i in (1e-3, 1e-2))
+    assert heavy.cell_mass[1] / light.cell_mass[1] == pytest.approx(10.0, rel=1e-12)
+    assert heavy.cell_mass[2] / light.cell_mass[2] == pytest.approx(10.0, rel=1e-12)
 
 
 def test_friction_sliding_is_what_softens_a_frictional_assembly():
@@ -84,9 +103,13 @@ def test_friction_sliding_is_what_softens_a_frictional_assembly():
     set_friction(stiff, math.inf)
     hard = triaxial_test(stiff, max_strain=2e-6, sliding_moduli=False)
     assert soft.mobilized_fraction > 0.02
-    # soft from the first point: the start is refined 20x, and the curve is soft there too (no elastic range)
+    # sliding ends the elastic range within REFINE_FACTOR of the first recorded strain (or before it: the
+    # state, made by a chaotic compression, differs with the thread count), so the start is refined to
+    # ε₁^elas/20; without sliding the curve stays in the band to the end
     first = soft.settings["first_strain_refined"]
-    assert first is not None and first < 1e-8 and soft.eps1_elas <= 1.05 * first
+    assert soft.eps1_elas < REFINE_FACTOR * soft.settings["first_strain"]
+    assert first is not None and first == pytest.approx(max(soft.eps1_elas, 1e-7) / 20, rel=0.05)
+    assert math.isnan(hard.eps1_elas)
     assert hard.E_matrix == pytest.approx(soft.E_matrix, rel=1e-9)  # same contacts, same K
     assert hard.E_init_slope == pytest.approx(hard.E_matrix, rel=0.02)
 

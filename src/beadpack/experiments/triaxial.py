@@ -23,8 +23,8 @@ Protocol choices (ours, documented in docs/triaxial.md):
   same 2.3 τ_g, and the inertia number never exceeds the target.
 * **Light lateral cell.**  The viscous lag of a stress-controlled axis is
   ``≈ 2ζ_c ν √(C P/I_c) τ_i ε̇₁``; with the default cell inertia I_c = 1e-4 it
-  would exceed q itself.  The lateral axes use ``cell_inertia`` (default 1),
-  a light, critically damped cell (lag ≈ 1 % of q).
+  would exceed q itself.  The lateral axes' mass is set by ``cell_inertia``
+  (default ``LATERAL_CELL_INERTIA`` = 10), a light, critically damped cell.
 * **Baseline and noise.**  Before loading the state is held at zero axial rate
   for ``settle_time`` τ_i; the mean deviator of the last half of that window,
   q₀, is subtracted (q is the deviator *increment* from the initial state),
@@ -71,6 +71,13 @@ LOW_PRESSURE = 10e3
 #: default inertia number of the isotropic cycle: its outcome in frictional (C) states still depends on the
 #: rate at I = 1e-4 (recoverable fraction 0.77 there against 0.86 at 1e-5, n = 500), so 1e-5
 ISOTROPIC_INERTIA = 1e-5
+#: inertia number that sets the mass of the stress-controlled lateral axes of a triaxial run
+#: (CellControl.mass_inertia): a light cell that follows the imposed axial rate closely
+LATERAL_CELL_INERTIA = 10.0
+#: the lateral axes' strain-rate cap, as an inertia number: far above the quasistatic rates of a test
+LATERAL_RATE_CAP = 1.0
+#: inertia number of the isotropic cycle's cell, three stress-controlled axes (their mass and rate cap)
+ISOTROPIC_CELL_INERTIA = 1.0
 
 
 #: an elastic threshold closer than this factor to ``first_strain`` leaves the initial slope unresolved
@@ -215,7 +222,7 @@ class TriaxialCell:
     ) -> None:
         self.p = packing
         self.P = float(pressure)
-        self.control = CellControl.triaxial(0.0, self.P, inertia=cell_inertia)
+        self.control = CellControl.triaxial(0.0, self.P, inertia=LATERAL_RATE_CAP, mass_inertia=cell_inertia)
         self.sim = Simulation(packing, self.control, cundall=0.0, only_contacts=only_contacts)
         self.allowed = None  # sorted keys i·n + j of the pairs allowed to interact
         if only_contacts is not None:
@@ -463,7 +470,7 @@ def triaxial_test(
     moduli=None,
     refuse_unequilibrated: bool = True,
     growth_time: float = 1.0,
-    cell_inertia: float = 1.0,
+    cell_inertia: float | None = None,
     settle_time: float = 0.5,
     window: float = 0.05,
     fit_max_strain: float = 1e-6,
@@ -487,7 +494,9 @@ def triaxial_test(
     ``moduli``: E*, ν* as a :class:`~beadpack.elastic.moduli.ModuliResult`, its
     dict, or an ``(E, nu)`` pair (default: computed from the stiffness matrix).
     ``growth_time`` (τ_i units) is the ramp time constant, ``cell_inertia`` the
-    lateral cell's inertia number, ``settle_time`` (τ_i) the zero-rate hold
+    inertia number that sets the mass of the stress-controlled axes (None: ``LATERAL_CELL_INERTIA`` for
+    the lateral axes of the loading runs, ``ISOTROPIC_CELL_INERTIA`` for the isotropic cycle),
+    ``settle_time`` (τ_i) the zero-rate hold
     before loading, ``window`` the relative averaging window and
     ``fit_max_strain`` the upper end of the initial-slope fit (narrowed by :func:`initial_fit_window`);
     ``sliding_moduli`` also computes E along axis 1 with the contacts at the
@@ -504,7 +513,9 @@ def triaxial_test(
     if inertia is not None:
         check_range("inertia", inertia, 0.0, 0.1, low_open=True)
     check_range("growth_time", growth_time, 0.0, math.inf, low_open=True)
-    check_range("cell_inertia", cell_inertia, 0.0, math.inf, low_open=True)
+    if cell_inertia is not None:
+        check_range("cell_inertia", cell_inertia, 0.0, math.inf, low_open=True)
+    lateral_inertia = LATERAL_CELL_INERTIA if cell_inertia is None else float(cell_inertia)
     check_range("settle_time", settle_time, 0.0, math.inf)
     check_range("window", window, 0.0, 0.5, low_open=True, high_open=True)
     check_range("fit_max_strain", fit_max_strain, first_strain, math.inf)
@@ -529,7 +540,7 @@ def triaxial_test(
     p = packing.copy()
     p.vel[:] = 0.0  # the equilibrium criteria allow a tiny kinetic energy: start from rest
     p.omega[:] = 0.0
-    run = TriaxialCell(p, P, cell_inertia=cell_inertia)
+    run = TriaxialCell(p, P, cell_inertia=lateral_inertia)
     tau_g = growth_time * run.tau_i
     rate_max = I_target / run.tau_i
     eps_seed = first_strain / 100.0
@@ -546,7 +557,7 @@ def triaxial_test(
     s0 = run.steps
     for k, u in enumerate(unload_at):
         _load(run, rate_max=rate_max, tau_g=tau_g, eps_end=u, eps_seed=eps_seed, every=every)
-        branch = TriaxialCell(p.copy(), P, cell_inertia=cell_inertia)
+        branch = TriaxialCell(p.copy(), P, cell_inertia=lateral_inertia)
         branch.L0, branch.q0, branch.q0t = run.L0, run.q0, run.q0t
         rate_u = min(rate_max, (max(float(run.strain()[0]), 0.0) + eps_seed) / tau_g)
         tb = time.perf_counter()
@@ -576,7 +587,7 @@ def triaxial_test(
         first_read = max(eps_elas / 20.0, MIN_FIRST_STRAIN)
         t0 = time.perf_counter()
         early, early_hist, early_noise, early_steps = _refined_start(
-            packing, P, first_read, first_strain, cell_inertia=cell_inertia, settle_time=settle_time,
+            packing, P, first_read, first_strain, cell_inertia=lateral_inertia, settle_time=settle_time,
             growth_time=growth_time, rate_max=rate_max, window=window,
         )  # fmt: skip
         phases["refine_start"] = {"steps": early_steps, "seconds": time.perf_counter() - t0}
@@ -601,7 +612,7 @@ def triaxial_test(
         t0 = time.perf_counter()
         ini, ini_df = _initial_network_run(
             packing, P, c0, rate_max=rate_max, tau_g=tau_g, eps_seed=eps_seed, every=every,
-            eps_end=initial_network_strain or max_strain, cell_inertia=cell_inertia, settle_time=settle_time,
+            eps_end=initial_network_strain or max_strain, cell_inertia=lateral_inertia, settle_time=settle_time,
             first_strain=first_strain,
         )  # fmt: skip
         ini["seconds"] = time.perf_counter() - t0
@@ -611,8 +622,9 @@ def triaxial_test(
     iso = None
     if isotropic:
         t0 = time.perf_counter()
+        iso_cell = ISOTROPIC_CELL_INERTIA if cell_inertia is None else cell_inertia
         iso = isotropic_cycle(packing, inertia=isotropic_inertia, bulk_modulus=_bulk(E_iso, nu_iso),
-                              refuse_unequilibrated=False, cell_inertia=cell_inertia)  # fmt: skip
+                              refuse_unequilibrated=False, cell_inertia=iso_cell)  # fmt: skip
         phases["isotropic_cycle"] = {"steps": iso["steps"], "seconds": time.perf_counter() - t0}
         imax = max(imax, iso["inertia_number_max"])
         tables["isotropic_cycle"] = iso.pop("table")
@@ -649,7 +661,7 @@ def triaxial_test(
             "n_points": int(n_points),
             "unload_at": unload_at,
             "growth_time": growth_time,
-            "cell_inertia": cell_inertia,
+            "cell_inertia": lateral_inertia,
             "settle_time": settle_time,
             "window": window,
             "tolerance": tolerance,
@@ -788,7 +800,7 @@ def isotropic_cycle(
     bulk_modulus: float | None = None,
     hold_time: float = 5.0,
     max_hold_time: float = 40.0,
-    cell_inertia: float = 1.0,
+    cell_inertia: float = ISOTROPIC_CELL_INERTIA,
     refuse_unequilibrated: bool = True,
     every: int = 20,
 ) -> dict:

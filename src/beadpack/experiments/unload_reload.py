@@ -36,7 +36,7 @@ from beadpack.elastic.moduli import moduli as matrix_moduli
 from beadpack.elastic.options import StiffnessModel
 from beadpack.engine.network import ContactNetwork
 from beadpack.engine.state import Packing
-from beadpack.experiments.triaxial import TriaxialCell, axis_moduli, settle_cell
+from beadpack.experiments.triaxial import LATERAL_CELL_INERTIA, TriaxialCell, axis_moduli, settle_cell
 from beadpack.experiments.triaxial_curves import _slope_through_origin
 
 #: the legs, in order: (name, direction of ε₁, length in units of the amplitude)
@@ -54,7 +54,7 @@ class UnloadReloadOptions:
     (π/2)·``amplitude``/``leg_time`` follows, and is reported;
     ``settle_time`` (τ_i = √(m/(aσ₃))): the hold at zero rate before the first leg;
     ``fit_fraction``: the share of a leg's amplitude over which its initial slope is fitted;
-    ``cell_inertia``: the lateral cell's inertia number (the triaxial test's light cell);
+    ``cell_inertia``: the inertia number that sets the mass of the lateral axes (the triaxial test's light cell);
     ``samples``: stress samples per unit of amplitude; ``sliding``: also give E₁ with the contacts
     at the Coulomb limit sliding (eq. A4; one more factorisation).
     """
@@ -63,7 +63,7 @@ class UnloadReloadOptions:
     leg_time: float = 10.0
     settle_time: float = 2.0
     fit_fraction: float = 0.5
-    cell_inertia: float = 1.0
+    cell_inertia: float = LATERAL_CELL_INERTIA
     samples: int = 100
     sliding: bool = True
 

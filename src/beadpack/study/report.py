@@ -75,6 +75,12 @@ def load_claims(path: str | Path | None = None) -> dict:
     ids = [it["id"] for it in data["items"]]
     if len(set(ids)) != len(ids):
         raise ParameterError(f"claims file {path}: repeated ids {sorted({i for i in ids if ids.count(i) > 1})}")
+    for it in data["items"]:
+        where = it.get("discussed")
+        if where is not None and not (isinstance(where, list) and len(where) == 2 and all(
+                isinstance(x, str) and x for x in where)):  # fmt: skip
+            raise ParameterError(f"claims file {path}: item {it['id']}: discussed = {where!r} must be "
+                                 "[document, section], two non-empty strings")  # fmt: skip
     return data
 
 
@@ -408,6 +414,9 @@ def evaluate(c: dict, tables: dict) -> Row:
             "statement": str(c.get("quote") or "").replace("|", "\\|"), "paper": _paper_text(c)}  # fmt: skip
 
     def row(measured="–", n=0, verdict=UNTESTED, note="") -> Row:
+        if verdict == DIFFERS and c.get("discussed"):  # [doc, section]: where the difference is examined
+            doc, section = c["discussed"]
+            note = "; ".join(x for x in (note, f'examined in [{doc}]({doc}), "{section}"') if x)
         return Row(**base, measured=measured, n_samples=int(n), verdict=verdict, note=note)
 
     kind = c["kind"]
