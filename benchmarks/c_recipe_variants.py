@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from scipy.stats import spearmanr
 
 from beadpack.engine.cell import CellControl
 from beadpack.engine.network import ContactNetwork, mobilization
@@ -83,13 +84,29 @@ def mobilization_stats(p: Packing) -> dict:
             "above_0.99": float((m > 0.99).mean())}  # fmt: skip
 
 
+def summary(rows: list[dict]) -> None:
+    """The mean threshold ratio per variant, and how the thresholds follow the friction mobilization."""
+    for name in dict.fromkeys(r["variant"] for r in rows):
+        r = [x["ratio"] for x in rows if x["variant"] == name]
+        print(f"  {name:<22} ratio eps_v/eps1: mean {np.mean(r):.2f} over {len(r)} seeds")
+    frac = [r["above_0.9"] for r in rows]
+    for key in ("eps1_elas", "q_elas_over_P", "ratio"):
+        rho, pval = spearmanr(frac, [r[key] for r in rows], nan_policy="omit")
+        print(f"  Spearman rank correlation of {key} with the fraction above 0.9 mu N: {rho:+.2f} "
+              f"(p = {pval:.1e}, {len(rows)} states)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--n", type=int, default=1000)
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=ALL_VARIANTS)
     ap.add_argument("--save", help="folder to save each prepared state in (VARIANT_sSEED.h5)")
+    ap.add_argument("--rows", help="summarise the JSON rows (last line) of an earlier run's output instead")
     args = ap.parse_args()
+    if args.rows:
+        summary(json.loads(Path(args.rows).read_text(encoding="utf-8").strip().splitlines()[-1]))
+        return
     rows = []
     print(f"C, n = {args.n}, {PRESSURE:g} Pa, triaxial to eps1 = {MAX_STRAIN:g}")
     print(f"  {'variant':<22} {'seed':>4} {'phi':>6} {'z*':>5} {'x0':>6} {'eps1_elas':>10} {'epsv_elas':>10} "
@@ -113,9 +130,7 @@ def main() -> None:
             rows.append({"variant": name, "seed": seed, "n": args.n, "phi": st["phi"], "z_star": st["z_star"],
                          "x0": st["x0"], "eps1_elas": rec.eps1_elas, "epsv_elas": rec.epsv_elas, "ratio": ratio,
                          "q_elas_over_P": rec.q_elas_over_P, **mob, "seconds": wall})  # fmt: skip
-    for name in args.variants:
-        r = [x["ratio"] for x in rows if x["variant"] == name]
-        print(f"  {name:<22} ratio eps_v/eps1: mean {np.mean(r):.2f} over {len(r)} seeds")
+    summary(rows)
     print(json.dumps(rows))
 
 
