@@ -55,14 +55,14 @@ OPTION_VARIANTS = {
 }
 #: name -> number of dilate-agitate-recompress cycles (a vibration of repeated taps, not one)
 TAP_VARIANTS = {"3 taps": 3}
-#: the default C with its tangential forces set to zero, then equilibrated again under P with μ = 0.3:
-#: the same contact network, far less mobilized friction (the test of the mobilization hypothesis)
+#: the default C with its tangential forces set to zero, then equilibrated again under P with μ = 0.3: does
+#: C's mobilized friction come back (the network needs it), or can the same network carry P with less?
 RESET_VARIANTS = {"tangential forces reset"}
 ALL_VARIANTS = [*VARIANTS, *OPTION_VARIANTS, *TAP_VARIANTS, *RESET_VARIANTS]
 
 
 def prepare_variant(name: str, n: int, seed: int) -> Packing:
-    """C at PRESSURE for one variant: a recipe field, a preparation option or repeated taps."""
+    """C at PRESSURE for one variant: a recipe field, a preparation option, repeated taps, or reset forces."""
     opts = PrepareOptions(c_recipe=CRecipe(**VARIANTS.get(name, {})), **OPTION_VARIANTS.get(name, {}))
     p = prepare("C", n, PRESSURE, seed=seed, options=opts)
     taps = TAP_VARIANTS.get(name, 1)
