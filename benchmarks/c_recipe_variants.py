@@ -26,7 +26,7 @@ import numpy as np
 from scipy.stats import spearmanr
 
 from beadpack.engine.cell import CellControl
-from beadpack.engine.network import ContactNetwork, mobilization
+from beadpack.engine.network import ContactNetwork, mobilized_fraction
 from beadpack.engine.state import Packing
 from beadpack.experiments.triaxial import triaxial_test
 from beadpack.io.hdf5 import save_packing
@@ -77,11 +77,11 @@ def prepare_variant(name: str, n: int, seed: int) -> Packing:
     return p
 
 
-def mobilization_stats(p: Packing) -> dict:
-    """⟨|T|/(μN)⟩ and the fractions of force-carrying contacts above 0.9 and 0.99 of the Coulomb limit."""
-    m = mobilization(ContactNetwork.of(p).backbone, p.law.mu)
-    return {"mean_mobilization": float(m.mean()), "above_0.9": float((m > 0.9).mean()),
-            "above_0.99": float((m > 0.99).mean())}  # fmt: skip
+def mobilization_stats(st: dict, net: ContactNetwork, mu: float) -> dict:
+    """⟨|T|/(μN)⟩ and the fractions of force-carrying contacts above 0.9 and 0.99 of the Coulomb limit, from the
+    state's analysis ``st`` and its contact network ``net`` (built once, shared with the analysis)."""
+    return {"mean_mobilization": st["mean_mobilization"], "above_0.9": mobilized_fraction(net.backbone, mu, 0.9),
+            "above_0.99": st["mobilized_fraction"]}  # fmt: skip
 
 
 def summary(rows: list[dict]) -> None:
@@ -115,8 +115,9 @@ def main() -> None:
         for seed in args.seeds:
             t0 = time.perf_counter()
             p = prepare_variant(name, args.n, seed)
-            st = analyse(p)
-            mob = mobilization_stats(p)
+            net = ContactNetwork.of(p)
+            st = analyse(p, network=net)
+            mob = mobilization_stats(st, net, p.law.mu)
             if args.save:
                 Path(args.save).mkdir(parents=True, exist_ok=True)
                 save_packing(p, Path(args.save) / f"{name.replace(' ', '_')}_s{seed}.h5")

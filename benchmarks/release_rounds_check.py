@@ -48,6 +48,8 @@ def main() -> None:
     worst_all = {q: 0.0 for q in QUANTITIES}
     for item in args.trace:
         sample, _, path = item.partition("=")
+        if not (sample.isdigit() and path):
+            raise SystemExit(f"error: --trace {item!r} must be SAMPLE=FILE, SAMPLE a sample number")
         new = read_trace(path)
         new["level"] += args.start_level
         new = new.set_index("level")

@@ -23,7 +23,7 @@ import time
 
 import numpy as np
 
-from beadpack.engine.network import ContactNetwork, mobilization
+from beadpack.engine.network import ContactNetwork, mobilization, mobilized_fraction
 from beadpack.experiments.triaxial import triaxial_test
 from beadpack.experiments.triaxial_curves import elastic_threshold
 from beadpack.io.hdf5 import load_packing
@@ -75,9 +75,10 @@ def main() -> None:
     for path in args.states:
         p0 = load_packing(path)
         P = float(np.trace(p0.stress()) / 3.0)
-        mob = mobilization(ContactNetwork.of(p0).backbone, p0.law.mu)
+        back = ContactNetwork.of(p0).backbone
+        mob, above = mobilization(back, p0.law.mu), mobilized_fraction(back, p0.law.mu, 0.9)
         print(f"\n{path}: n = {p0.n}, P = {P:.4g} Pa, friction mobilization <|T|/(mu N)> = {mob.mean():.3f}, "
-              f"{(mob > 0.9).mean():.2%} of the contacts above 0.9 mu N")  # fmt: skip
+              f"{above:.2%} of the contacts above 0.9 mu N")  # fmt: skip
         head = f"  {'variant':<22} {'eps1_elas':>10} {'epsv_elas':>10} {'ratio':>6}"
         print(f"{head} {'E_init/E*':>9} {'nu_init':>7} {'steps':>7} {'s':>5}")
         for name in args.variants:
