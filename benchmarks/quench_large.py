@@ -36,7 +36,7 @@ from beadpack.engine.hertz import hertz_force_1
 from beadpack.engine.neighbours import build_pairs
 from beadpack.engine.state import Packing
 from beadpack.io.hdf5 import save_packing
-from beadpack.protocols.gas import DEFAULT_DIAMETER
+from beadpack.protocols.gas import DEFAULT_DIAMETER, spatial_order
 from beadpack.structure.microstructure import analyse
 
 
@@ -91,13 +91,18 @@ def _powers(force, v):
 
 
 @nb.njit(parallel=True, fastmath=True)
-def _fire_move(x, v, force, mix, keep, dt):
-    """v ← keep·v + mix·F, then v += F dt, x += v dt (semi-implicit Euler, unit masses)."""
+def _fire_move(x, v, force, mix, keep, dt, ref):
+    """v ← keep·v + mix·F, then v += F dt, x += v dt (semi-implicit Euler, unit masses); returns the largest
+    coordinate displacement since the list was built at ``ref``."""
+    dmax = 0.0
     for i in nb.prange(x.shape[0]):
         for c in range(3):
             vi = keep * v[i, c] + mix * force[i, c] + force[i, c] * dt
             v[i, c] = vi
-            x[i, c] += vi * dt
+            xi = x[i, c] + vi * dt
+            x[i, c] = xi
+            dmax = max(dmax, abs(xi - ref[i, c]))
+    return dmax
 
 
 def _full_list(x, L, skin):
@@ -112,12 +117,13 @@ def _full_list(x, L, skin):
     return start, j[o]
 
 
-def fire_quench(x, L, *, ftol=1e-4, max_steps=500_000, skin=0.2):
+def fire_quench(x, L, *, ftol=1e-4, max_steps=500_000, skin=0.3, report_every=0):
     """FIRE on the frictionless Hertz energy of equal spheres at fixed cell (lengths in diameters); in place.
 
     The parameters are those of :func:`beadpack.protocols.lattice._fire`: dt₀ = 0.05, dt_max = 20 dt₀,
     α₀ = 0.1, f_α = 0.99, f_inc = 1.1, f_dec = 0.5, N_min = 5. Stops once max |F| < ftol ⟨N⟩ (checked every
-    step, at no cost). Returns the step count, the rebuild count and the final ratio max |F| / ⟨N⟩.
+    step, at no cost). Returns the step count, the rebuild count and the final ratio max |F| / ⟨N⟩;
+    ``report_every`` > 0 prints the ratio every that many steps.
     """
     v = np.zeros_like(x)
     force = np.zeros_like(x)
@@ -135,6 +141,8 @@ def fire_quench(x, L, *, ftol=1e-4, max_steps=500_000, skin=0.2):
         ratio = math.sqrt(fmax) / (n_sum / n_count) if n_count else math.inf
         if ratio < ftol:
             break
+        if report_every and step % report_every == 0:
+            print(f"step {step}: max |F| / <N> = {ratio:.3e}, {rebuilds} rebuilds", flush=True)
         if pw > 0:
             mix = alpha * math.sqrt(v2 / f2) if f2 > 0 else 0.0
             keep = 1.0 - alpha
@@ -147,9 +155,8 @@ def fire_quench(x, L, *, ftol=1e-4, max_steps=500_000, skin=0.2):
             dt *= 0.5
             alpha = 0.1
             n_pos = 0
-        _fire_move(x, v, force, mix, keep, dt)
         # a pair's distance changes by at most 2√3 times the largest coordinate displacement
-        if np.abs(x - ref).max() > skin / (2.0 * math.sqrt(3.0)):
+        if _fire_move(x, v, force, mix, keep, dt, ref) > skin / (2.0 * math.sqrt(3.0)):
             np.mod(x, L, out=x)
             start, nbr = _full_list(x, L, skin)
             ref = x.copy()
@@ -164,7 +171,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--mu", type=float, default=0.3, help="friction switched on at the minimum (T = 0)")
     ap.add_argument("--ftol", type=float, default=1e-4, help="max |net force| / mean contact force")
-    ap.add_argument("--max-steps", type=int, default=500_000)
+    ap.add_argument("--max-steps", type=int, default=500_000, help="then stop and save (converged: false)")
+    ap.add_argument("--report-every", type=int, default=10_000, help="print the ratio every K steps (0: never)")
     ap.add_argument("-o", "--output", required=True)
     args = ap.parse_args(argv)
     out = Path(args.output)
@@ -177,8 +185,9 @@ def main(argv: list[str] | None = None) -> None:
     L1 = (n * math.pi / 6.0 / args.phi) ** (1.0 / 3.0)  # cell side in diameters
     L = np.full(3, L1)
     x = np.random.default_rng(args.seed).random((n, 3)) * L
+    x = np.ascontiguousarray(x[spatial_order(x, L, 1.0)])  # neighbours near in memory: a faster list and kernel
     t = time.perf_counter()
-    steps, rebuilds, ratio = fire_quench(x, L, ftol=args.ftol, max_steps=args.max_steps)
+    steps, rebuilds, ratio = fire_quench(x, L, ftol=args.ftol, max_steps=args.max_steps, report_every=args.report_every)
     seconds = time.perf_counter() - t
     p = Packing(pos=np.mod(x, L) * a, radius=np.full(n, 0.5 * a), L=L * a, material=GLASS,
                 law=ContactLaw(mu=args.mu, zeta=0.0), seed=args.seed)  # fmt: skip
