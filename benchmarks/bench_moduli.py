@@ -10,6 +10,8 @@ Usage::
 
     python benchmarks/bench_moduli.py [--sizes 4000 32000] [--solvers auto cg] [--repeat 3]
     python benchmarks/bench_moduli.py --state results/prep4000/C_4000_1_10kPa.h5 --replicate 2  # n = 32000
+    python benchmarks/bench_moduli.py --state campaigns/paper/states/A/s04/L00_prep.h5 --replicate 3 \
+        --save-state A_108000.h5   # then: /usr/bin/time -v beadpack moduli A_108000.h5 --json
 
 Prints, for each size and solver, the median wall time of ``moduli()`` (all six
 load cases, Δ², estimates) and its CPU time (the honest figure on a shared
@@ -108,6 +110,12 @@ def main(argv=None):
     ap.add_argument("--z", type=float, default=7.0)
     ap.add_argument("--state", default=None, help="state (.h5 or pickle) to time instead of the lattice")
     ap.add_argument("--replicate", type=int, default=1, help="tile the --state k×k×k times (n k³ grains)")
+    ap.add_argument(
+        "--save-state",
+        default=None,
+        metavar="OUT.h5",
+        help="write the tiled state (for `/usr/bin/time -v beadpack moduli OUT.h5`) and stop",
+    )
     args = ap.parse_args(argv)
     print(f"CHOLMOD available: {HAVE_CHOLMOD}")
     states = []
@@ -118,6 +126,12 @@ def main(argv=None):
             p0 = load_packing(args.state)
             if args.replicate > 1:
                 q = replicate(p0, args.replicate)
+                if args.save_state:
+                    from beadpack.io.hdf5 import save_packing
+
+                    save_packing(q, args.save_state, extra={"tiled_from": args.state, "replicate": args.replicate})
+                    print(f"wrote {args.save_state}: n = {q.n}, tiled {args.replicate}^3 from {args.state}")
+                    return
                 states.append((f"{args.state} tiled {args.replicate}^3", q))
             else:
                 states.append(("file", p0))

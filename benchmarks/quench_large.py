@@ -13,7 +13,12 @@ The FIRE loop is the one of :func:`beadpack.protocols.lattice.relaxed_random` (s
 masses, lengths in diameters, forces in Ẽa²), with numba kernels over a full (both-way) neighbour list in
 place of the numpy sums, so that it scales to 10⁵ grains.
 
-    python benchmarks/quench_large.py --n 100000 --seed 1 -o A_100000.h5
+FIRE alone stalls at n = 10⁵: its one global power test lets some region oscillate at all times, and
+max |F|/⟨N⟩ wanders between 0.02 and 0.5 for over 150 000 steps (Φ 0.66 and 0.69). ``--polish-after K``
+hands over to L-BFGS (scipy) on the same energy after K FIRE steps. At n = 4000, Φ 0.70 that reaches 1e-4
+in 2000 FIRE steps and 1564 L-BFGS iterations (3588 force evaluations), against 9700 FIRE steps alone.
+
+    python benchmarks/quench_large.py --n 100000 --phi 0.70 --seed 1 --polish-after 5000 -o A_100000.h5
     /usr/bin/time -v beadpack moduli A_100000.h5 --json
 """
 
@@ -45,10 +50,11 @@ from beadpack.structure.microstructure import analyse
 def _grain_forces(x, L, start, nbr, r_star, force):
     """Net Hertz force on each grain (units Ẽa², lengths in a; equal spheres of diameter 1), gathered over a
     full neighbour list, so that every grain writes only its own row; returns Σ N over the contacts, counted
-    twice, and the count, twice."""
+    twice, the count, twice, and the Hertz energy Σ (2/5) N h, counted twice."""
     n = x.shape[0]
     n_sum = 0.0
     n_count = 0
+    energy = 0.0
     for i in nb.prange(n):
         fx = 0.0
         fy = 0.0
@@ -68,10 +74,11 @@ def _grain_forces(x, L, start, nbr, r_star, force):
                 fz -= s * dz
                 n_sum += f
                 n_count += 1
+                energy += 0.4 * f * (1.0 - d)  # ∫ N dh = (2/5) N h for N ∝ h^{3/2}
         force[i, 0] = fx
         force[i, 1] = fy
         force[i, 2] = fz
-    return n_sum, n_count
+    return n_sum, n_count, energy
 
 
 @nb.njit(parallel=True, fastmath=True)
@@ -136,7 +143,7 @@ def fire_quench(x, L, *, ftol=1e-4, max_steps=500_000, skin=0.3, report_every=0)
     step = 0
     while step < max_steps:
         step += 1
-        n_sum, n_count = _grain_forces(x, L, start, nbr, 0.25, force)
+        n_sum, n_count, _ = _grain_forces(x, L, start, nbr, 0.25, force)
         pw, f2, v2, fmax = _powers(force, v)
         ratio = math.sqrt(fmax) / (n_sum / n_count) if n_count else math.inf
         if ratio < ftol:
@@ -164,6 +171,48 @@ def fire_quench(x, L, *, ftol=1e-4, max_steps=500_000, skin=0.3, report_every=0)
     return step, rebuilds, ratio
 
 
+def lbfgs_polish(x, L, *, ftol=1e-4, max_iter=20_000, skin=0.3):
+    """Finish the minimisation of :func:`fire_quench` by L-BFGS (scipy) on the same energy; in place.
+
+    FIRE's single global power test stalls at n = 10⁵ (some region always oscillates, so max |F| wanders
+    between 10⁻² and 10⁻¹ of ⟨N⟩); a quasi-Newton step does not have that failure. The neighbour list is
+    rebuilt whenever a trial point has moved more than the skin allows, so every energy is exact. Returns
+    the iteration count, the evaluation count and the final ratio max |F| / ⟨N⟩.
+    """
+    from scipy.optimize import minimize
+
+    n = x.shape[0]
+    force = np.zeros_like(x)
+    lists = {"ref": x.copy(), "csr": _full_list(x, L, skin)}
+    last = {"ratio": math.inf, "evals": 0}
+
+    def energy_and_gradient(flat):
+        y = flat.reshape(n, 3)
+        if np.abs(y - lists["ref"]).max() > skin / (2.0 * math.sqrt(3.0)):
+            lists["ref"], lists["csr"] = y.copy(), _full_list(np.mod(y, L), L, skin)
+        start, nbr = lists["csr"]
+        n_sum, n_count, energy = _grain_forces(y, L, start, nbr, 0.25, force)
+        last["evals"] += 1
+        last["ratio"] = float(np.sqrt((force**2).sum(axis=1).max()) / (n_sum / n_count)) if n_count else math.inf
+        last["mean"] = n_sum / max(n_count, 1)
+        return 0.5 * energy, -force.ravel().copy()
+
+    iterations = 0
+    energy_and_gradient(x.ravel())
+    # scipy's gtol bounds the largest gradient component, the criterion the largest per-grain |F| (up to √3
+    # larger) relative to a ⟨N⟩ that drifts a little: so half the target, and a restart if that fell short
+    for _ in range(3):
+        res = minimize(energy_and_gradient, x.ravel().copy(), jac=True, method="L-BFGS-B",
+                       options={"maxiter": max_iter - iterations, "maxcor": 20, "gtol": 0.5 * ftol * last["mean"],
+                                "ftol": 0.0, "maxfun": 4 * max_iter})  # fmt: skip
+        x[:] = res.x.reshape(n, 3)
+        iterations += int(res.nit)
+        energy_and_gradient(x.ravel())
+        if last["ratio"] < ftol or iterations >= max_iter:
+            break
+    return iterations, last["evals"], last["ratio"]
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--n", type=int, default=100_000)
@@ -173,6 +222,13 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--ftol", type=float, default=1e-4, help="max |net force| / mean contact force")
     ap.add_argument("--max-steps", type=int, default=500_000, help="then stop and save (converged: false)")
     ap.add_argument("--report-every", type=int, default=10_000, help="print the ratio every K steps (0: never)")
+    ap.add_argument(
+        "--polish-after",
+        type=int,
+        default=0,
+        metavar="K",
+        help="hand over to L-BFGS after K FIRE steps if not converged (0: FIRE only)",
+    )
     ap.add_argument("-o", "--output", required=True)
     args = ap.parse_args(argv)
     out = Path(args.output)
@@ -187,7 +243,12 @@ def main(argv: list[str] | None = None) -> None:
     x = np.random.default_rng(args.seed).random((n, 3)) * L
     x = np.ascontiguousarray(x[spatial_order(x, L, 1.0)])  # neighbours near in memory: a faster list and kernel
     t = time.perf_counter()
-    steps, rebuilds, ratio = fire_quench(x, L, ftol=args.ftol, max_steps=args.max_steps, report_every=args.report_every)
+    fire_cap = args.polish_after if args.polish_after > 0 else args.max_steps
+    steps, rebuilds, ratio = fire_quench(x, L, ftol=args.ftol, max_steps=fire_cap, report_every=args.report_every)
+    lbfgs_iters = lbfgs_evals = 0
+    if args.polish_after > 0 and ratio >= args.ftol:
+        print(f"FIRE: {steps} steps, max |F| / <N> = {ratio:.3e}; L-BFGS from here", flush=True)
+        lbfgs_iters, lbfgs_evals, ratio = lbfgs_polish(x, L, ftol=args.ftol, max_iter=args.max_steps)
     seconds = time.perf_counter() - t
     p = Packing(pos=np.mod(x, L) * a, radius=np.full(n, 0.5 * a), L=L * a, material=GLASS,
                 law=ContactLaw(mu=args.mu, zeta=0.0), seed=args.seed)  # fmt: skip
@@ -200,6 +261,7 @@ def main(argv: list[str] | None = None) -> None:
     p.nbr_pos, p.nbr_L = p.pos.copy(), p.L.copy()
     st = analyse(p)
     info = {"n": n, "phi": args.phi, "seed": args.seed, "mu": args.mu, "ftol": args.ftol, "fire_steps": steps,
+            "lbfgs_iterations": lbfgs_iters, "lbfgs_evaluations": lbfgs_evals,
             "rebuilds": rebuilds, "force_over_mean": ratio, "converged": bool(ratio < args.ftol),
             "seconds": seconds, "threads": nb.get_num_threads(), "pressure": p.pressure(),
             "z_star": st["z_star"], "x0": st["x0"],
