@@ -171,13 +171,14 @@ def fire_quench(x, L, *, ftol=1e-4, max_steps=500_000, skin=0.3, report_every=0)
     return step, rebuilds, ratio
 
 
-def lbfgs_polish(x, L, *, ftol=1e-4, max_iter=20_000, skin=0.3):
+def lbfgs_polish(x, L, *, ftol=1e-4, max_iter=20_000, skin=0.3, report_every=0):
     """Finish the minimisation of :func:`fire_quench` by L-BFGS (scipy) on the same energy; in place.
 
     FIRE's single global power test stalls at n = 10⁵ (some region always oscillates, so max |F| wanders
     between 10⁻² and 10⁻¹ of ⟨N⟩); a quasi-Newton step does not have that failure. The neighbour list is
     rebuilt whenever a trial point has moved more than the skin allows, so every energy is exact. Returns
-    the iteration count, the evaluation count and the final ratio max |F| / ⟨N⟩.
+    the iteration count, the evaluation count and the final ratio max |F| / ⟨N⟩; with ``report_every`` K > 0
+    the ratio is printed every K iterations (at n = 10⁵ the finish takes about 20 000).
     """
     from scipy.optimize import minimize
 
@@ -198,13 +199,20 @@ def lbfgs_polish(x, L, *, ftol=1e-4, max_iter=20_000, skin=0.3):
         return 0.5 * energy, -force.ravel().copy()
 
     iterations = 0
+    done = {"nit": 0}
+
+    def progress(_xk):
+        done["nit"] += 1
+        if report_every > 0 and done["nit"] % report_every == 0:
+            print(f"L-BFGS iteration {done['nit']}: max |F| / <N> = {last['ratio']:.3e}", flush=True)
+
     energy_and_gradient(x.ravel())
     # scipy's gtol bounds the largest gradient component, the criterion the largest per-grain |F| (up to √3
     # larger) relative to a ⟨N⟩ that drifts a little: so half the target, and a restart if that fell short
     for _ in range(3):
         res = minimize(energy_and_gradient, x.ravel().copy(), jac=True, method="L-BFGS-B",
                        options={"maxiter": max_iter - iterations, "maxcor": 20, "gtol": 0.5 * ftol * last["mean"],
-                                "ftol": 0.0, "maxfun": 4 * max_iter})  # fmt: skip
+                                "ftol": 0.0, "maxfun": 4 * max_iter}, callback=progress)  # fmt: skip
         x[:] = res.x.reshape(n, 3)
         iterations += int(res.nit)
         energy_and_gradient(x.ravel())
@@ -248,7 +256,9 @@ def main(argv: list[str] | None = None) -> None:
     lbfgs_iters = lbfgs_evals = 0
     if args.polish_after > 0 and ratio >= args.ftol:
         print(f"FIRE: {steps} steps, max |F| / <N> = {ratio:.3e}; L-BFGS from here", flush=True)
-        lbfgs_iters, lbfgs_evals, ratio = lbfgs_polish(x, L, ftol=args.ftol, max_iter=args.max_steps)
+        lbfgs_iters, lbfgs_evals, ratio = lbfgs_polish(
+            x, L, ftol=args.ftol, max_iter=args.max_steps, report_every=args.report_every
+        )
     seconds = time.perf_counter() - t
     p = Packing(pos=np.mod(x, L) * a, radius=np.full(n, 0.5 * a), L=L * a, material=GLASS,
                 law=ContactLaw(mu=args.mu, zeta=0.0), seed=args.seed)  # fmt: skip

@@ -42,13 +42,15 @@ def test_a_solid_fraction_below_jamming_is_refused(tmp_path, capsys):
     assert not (tmp_path / "q.h5").exists()
 
 
-def test_the_l_bfgs_finish_reaches_the_same_force_balance(tmp_path):
+def test_the_l_bfgs_finish_reaches_the_same_force_balance(tmp_path, capsys):
     out = tmp_path / "q.h5"
     mod = _quench_large()
     mod.main(["--n", "300", "--phi", "0.70", "--seed", "2", "--ftol", "1e-5", "--polish-after", "100",
-              "-o", str(out)])  # fmt: skip
+              "--report-every", "10", "-o", str(out)])  # fmt: skip
     imb = equilibrium_imbalance(load_packing(out))
     assert imb["force"] < 2e-5
+    # the finish reports its progress as FIRE does (an n = 10⁵ finish is 20 000 silent iterations otherwise)
+    assert "L-BFGS iteration 10: max |F| / <N> = " in capsys.readouterr().out
 
 
 def test_the_energy_of_the_kernel_is_the_potential_of_its_forces():
