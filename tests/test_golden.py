@@ -1,7 +1,7 @@
 """No number changed: the outputs recorded by ``tests/golden/record.py`` before the redesign.
 
 The moduli must agree to 1e-12 relative (each solver against its own record; a list
-is compared relative to its largest entry), the analysis likewise, and the
+is compared relative to its largest entry, an imbalance ratio relative to 1), the analysis likewise, and the
 2000-step MD trajectory bit for bit (one numba thread).
 """
 
@@ -17,11 +17,22 @@ import pytest
 
 HERE = Path(__file__).resolve().parent / "golden"
 RTOL = 1e-12
+#: records whose entries are residuals of sums that cancel (net force and torque over a grain's contacts, σ − P·1),
+#: already divided by the scale of their terms (⟨|f|⟩, P): their round-off is a few ulps of 1, not of themselves
+#: (seen: 1.602611458920585e-05 recomputed as 1.6026114589478438e-05, 2.7e-16 apart, on a fresh install with
+#: numpy 2.4.6 and numba 0.68.1), so they are
+#: compared to RTOL of 1
+RESIDUALS = {"imbalance": {"force", "torque", "stress_anisotropy"}}
 
 _spec = importlib.util.spec_from_file_location("golden_record", HERE / "record.py")
 record = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(record)
 GOLDEN = json.loads((HERE / "golden.json").read_text())
+
+
+def _residual_scale(path: str, key: str) -> float | None:
+    """1 for a dimensionless residual ratio of :data:`RESIDUALS`, else None (relative to the value itself)."""
+    return 1.0 if key in RESIDUALS.get(path.rsplit(".", 1)[-1], ()) else None
 
 
 def _compare(path: str, got, want, scale: float | None = None) -> list[str]:
@@ -30,7 +41,7 @@ def _compare(path: str, got, want, scale: float | None = None) -> list[str]:
         for k in want:
             if k in record.VOLATILE or k not in got:
                 continue
-            bad += _compare(f"{path}.{k}", got[k], want[k])
+            bad += _compare(f"{path}.{k}", got[k], want[k], _residual_scale(path, k))
         return bad
     if isinstance(want, list):
         if not isinstance(got, list) or len(got) != len(want):
@@ -81,3 +92,14 @@ def test_md_trajectory_bit_identical():
     want = np.load(HERE / "md.npz")
     for k in want.files:
         assert np.array_equal(got[k], want[k]), k
+
+
+def test_an_imbalance_ratio_is_compared_to_ulps_of_one_and_everything_else_to_itself():
+    want = {"imbalance": {"force": 1.602611458920585e-05, "mean_force": 0.008265205558295649}}
+    roundoff = {"imbalance": {"force": 1.6026114589478438e-05, "mean_force": 0.008265205558295649}}
+    assert _compare("A0", roundoff, want) == []
+    moved = {"imbalance": {"force": 1.6026e-05 + 1e-11, "mean_force": 0.008265205558295649}}
+    assert _compare("A0", moved, want) != []
+    # a dimensional entry beside the ratios keeps its relative 1e-12
+    drift = {"imbalance": {"force": 1.602611458920585e-05, "mean_force": 0.008265205558295649 * (1 + 1e-10)}}
+    assert _compare("A0", drift, want) != []
