@@ -1,5 +1,7 @@
 """Dynamics: energy conservation, exact restart, determinism, blow-up diagnostics."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -214,3 +216,28 @@ def test_neighbour_grid_of_a_huge_box():
     p = granular_gas(500, 0.5, seed=1)
     width = 2 * p.radius.max() + 0.1 * p.diameter
     np.testing.assert_array_equal(cell_grid(p.L, width, p.n), np.floor(p.L / width).astype(np.int64))
+
+
+def test_a_small_packing_runs_on_one_thread_whatever_numba_s_count():
+    """Below SERIAL_BELOW grains the step is serial: the same trajectory as on one thread, bit for bit, and
+    numba's thread count is left as it was (each parallel region of the passive wait policy costs a wake-up)."""
+    import numba as nb
+
+    from beadpack.engine.dynamics import SERIAL_BELOW
+
+    golden = Path(__file__).resolve().parent / "golden" / "state_A.h5"
+    outer = nb.get_num_threads()
+    runs = []
+    for threads in (1, nb.config.NUMBA_NUM_THREADS):
+        p = load_packing(golden)
+        assert p.n < SERIAL_BELOW
+        nb.set_num_threads(threads)
+        try:
+            sim = Simulation(p, CellControl.fixed(), cundall=0.0, refresh_every=100)
+            assert sim.threads == 1 and sim.nchunk == 1
+            sim.run(300)
+            assert nb.get_num_threads() == threads
+        finally:
+            nb.set_num_threads(outer)
+        runs.append(p)
+    assert np.array_equal(runs[0].pos, runs[1].pos) and np.array_equal(runs[0].tangential, runs[1].tangential)

@@ -10,6 +10,10 @@ this machine's drift (``benchmarks/bench_threads.py``; the README's performance 
 
 The policy is set in ``os.environ``, so OpenMP programs that the same process starts inherit it.
 
+A sleeping thread costs a wake-up at every parallel region (about 60 µs per region on this machine), which a
+small packing cannot repay: below :data:`beadpack.engine.dynamics.SERIAL_BELOW` grains a simulation runs on
+one thread (n = 200: 36–39 µs per step, against 163–191 µs on 2 threads).
+
 libgomp reads ``OMP_WAIT_POLICY`` once, when it is loaded, so :func:`set_thread_defaults` runs when
 ``beadpack`` is imported. A value the user set is kept.
 """

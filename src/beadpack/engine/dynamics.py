@@ -376,6 +376,13 @@ class RunReport:
         return d
 
 
+#: grains below which a :class:`Simulation` runs on one thread whatever numba's thread count. With the
+#: passive OpenMP wait policy (:mod:`beadpack.core.threads`) every parallel region wakes a sleeping thread,
+#: about 60 µs per region here: on 2 cores, quiet (2026-12-24), n = 200 ran at 43 µs per step on 1 thread and
+#: 163–184 µs on 2; n = 4000 at 656–719 µs on 1 and 636–653 µs on 2 (`benchmarks/bench_small_threads.py`).
+SERIAL_BELOW = 2000
+
+
 class Simulation:
     """Drives a :class:`Packing` in time under a :class:`CellControl`.
 
@@ -446,8 +453,10 @@ class Simulation:
         self._mass_min = float(self._mass.min()) if self._poly else 0.0
         self._modes = self.control.mode_codes
         n = packing.n
-        # one chunk per thread, fixed for the life of the simulation (reproducibility)
-        self.nchunk = max(int(nb.get_num_threads()), 1)
+        # one chunk per thread, fixed for the life of the simulation (reproducibility); a small packing
+        # runs on one thread (:data:`SERIAL_BELOW`)
+        self.threads = 1 if n < SERIAL_BELOW else max(int(nb.get_num_threads()), 1)
+        self.nchunk = self.threads
         self._buf = Buffers(
             acc=np.zeros((self.nchunk * n, 6)),
             virial=np.zeros((self.nchunk, 3)),
@@ -605,8 +614,15 @@ class Simulation:
                          float(c.cell_damping), self._rate_cap)  # fmt: skip
         step = StepParams(float(p.dt), self.cundall, self._rmax)
         law = contact_params(p.material, p.law)
-        done, p.time = advance_steps(int(nsteps), self._grains(), self._pairs(), cell, self._buf, law, step,
-                                     float(p.time))  # fmt: skip
+        outer = nb.get_num_threads()
+        if outer > self.threads:  # a one-thread simulation: its parallel regions wake no idle thread
+            nb.set_num_threads(self.threads)
+        try:
+            done, p.time = advance_steps(int(nsteps), self._grains(), self._pairs(), cell, self._buf, law, step,
+                                         float(p.time))  # fmt: skip
+        finally:
+            if outer > self.threads:
+                nb.set_num_threads(outer)
         p.step += int(done)
         return int(done)
 
