@@ -37,7 +37,7 @@ import numpy as np
 from beadpack.core.material import GLASS
 from beadpack.engine.contact_law import ContactLaw
 from beadpack.engine.geometry import min_image
-from beadpack.engine.hertz import hertz_force_1
+from beadpack.engine.hertz import hertz_energy_from_force_1, hertz_force_1
 from beadpack.engine.neighbours import build_pairs
 from beadpack.engine.state import Packing
 from beadpack.io.hdf5 import save_packing
@@ -74,7 +74,7 @@ def _grain_forces(x, L, start, nbr, r_star, force):
                 fz -= s * dz
                 n_sum += f
                 n_count += 1
-                energy += 0.4 * f * (1.0 - d)  # ∫ N dh = (2/5) N h for N ∝ h^{3/2}
+                energy += hertz_energy_from_force_1(f, 1.0 - d)
         force[i, 0] = fx
         force[i, 1] = fy
         force[i, 2] = fz

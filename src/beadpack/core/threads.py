@@ -21,6 +21,8 @@ libgomp reads ``OMP_WAIT_POLICY`` once, when it is loaded, so :func:`set_thread_
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 #: the OpenMP wait policy beadpack sets unless the environment already names one
 OMP_WAIT_POLICY_DEFAULT = "PASSIVE"
@@ -34,3 +36,22 @@ def set_thread_defaults(environ: dict | None = None) -> dict:
         env["OMP_WAIT_POLICY"] = OMP_WAIT_POLICY_DEFAULT
         done["OMP_WAIT_POLICY"] = OMP_WAIT_POLICY_DEFAULT
     return done
+
+
+@contextmanager
+def at_most_threads(k: int) -> Iterator[None]:
+    """numba's thread count capped at ``k`` inside the block and restored after it.
+
+    Only ``numba.set_num_threads`` is used: changing ``NUMBA_NUM_THREADS`` in the environment of a process
+    whose numba threads are running makes numba refuse to reload its configuration.
+    """
+    import numba  # here, not at import: set_thread_defaults must run before numba's OpenMP layer loads
+
+    outer = numba.get_num_threads()
+    if outer > k:
+        numba.set_num_threads(k)
+    try:
+        yield
+    finally:
+        if outer > k:
+            numba.set_num_threads(outer)

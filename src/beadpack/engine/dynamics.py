@@ -47,6 +47,7 @@ import numba as nb
 import numpy as np
 
 from beadpack.core.errors import NumericalBlowUp, ParameterError
+from beadpack.core.threads import at_most_threads
 from beadpack.core.validate import check_int, check_range
 from beadpack.engine.cell import CellControl
 from beadpack.engine.equilibrium import EquilibriumCriteria, EquilibriumReport, equilibrium_report
@@ -455,8 +456,7 @@ class Simulation:
         n = packing.n
         # one chunk per thread, fixed for the life of the simulation (reproducibility); a small packing
         # runs on one thread (:data:`SERIAL_BELOW`)
-        self.threads = 1 if n < SERIAL_BELOW else max(int(nb.get_num_threads()), 1)
-        self.nchunk = self.threads
+        self.nchunk = 1 if n < SERIAL_BELOW else max(int(nb.get_num_threads()), 1)
         self._buf = Buffers(
             acc=np.zeros((self.nchunk * n, 6)),
             virial=np.zeros((self.nchunk, 3)),
@@ -494,6 +494,11 @@ class Simulation:
         packing.meta.pop("_cell_control", None)
 
     # ------------------------------------------------------------ neighbours
+    @property
+    def threads(self) -> int:
+        """Threads the step runs on: one per chunk."""
+        return self.nchunk
+
     def _pair_setup(self) -> None:
         p = self.p
         self._bounds = chunk_bounds(p.pair_i.shape[0], self.nchunk)
@@ -614,15 +619,9 @@ class Simulation:
                          float(c.cell_damping), self._rate_cap)  # fmt: skip
         step = StepParams(float(p.dt), self.cundall, self._rmax)
         law = contact_params(p.material, p.law)
-        outer = nb.get_num_threads()
-        if outer > self.threads:  # a one-thread simulation: its parallel regions wake no idle thread
-            nb.set_num_threads(self.threads)
-        try:
+        with at_most_threads(self.nchunk):  # a one-chunk simulation wakes no idle thread
             done, p.time = advance_steps(int(nsteps), self._grains(), self._pairs(), cell, self._buf, law, step,
                                          float(p.time))  # fmt: skip
-        finally:
-            if outer > self.threads:
-                nb.set_num_threads(outer)
         p.step += int(done)
         return int(done)
 

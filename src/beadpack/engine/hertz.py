@@ -83,6 +83,12 @@ def hertz_force_1(h, r_star, e_tilde):
     return (2.0 / 3.0) * e_tilde * math.sqrt(r_star * h) * h
 
 
+@nb.njit(cache=True, inline="always")
+def hertz_energy_from_force_1(n, h):
+    """Scalar elastic energy ∫ N dh = (2/5) N h of a contact at overlap h with Hertz force N."""
+    return 0.4 * n * h
+
+
 def hertz_impact_overlap(v, m_star, r_star, e_tilde):
     """Peak overlap of a head-on Hertz collision at relative speed v (reduced mass m*):
     ``h = (15 m* v² / (16 E* √R*))^{2/5}`` with E* = Ẽ/2 (scalars)."""

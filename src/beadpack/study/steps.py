@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from beadpack.core.errors import BeadpackError
+from beadpack.core.threads import at_most_threads
 from beadpack.study.spec import (
     _STATE_KINDS,
     COMPRESS_TO,
@@ -287,16 +288,10 @@ def _run_step(task: dict, out_dir: str) -> dict:
     """Worker entry point: run one step, checkpoint it (state, then record), return the record."""
     from beadpack.io.atomic import atomic_write_json
 
-    prev = _limit_threads()
     out = Path(out_dir)
     t0 = time.perf_counter()
-    try:
+    with at_most_threads(1):  # one numba thread per step: the pool already uses every core
         rec = _execute_step(task, out)
-    finally:
-        if prev is not None:
-            import numba
-
-            numba.set_num_threads(prev)
     rec["seconds"] = time.perf_counter() - t0
     rec["host"] = os.uname().nodename if hasattr(os, "uname") else ""
     rec["code"] = code_fingerprint()
