@@ -117,6 +117,14 @@ def main(argv=None):
         help="write the tiled state (for `/usr/bin/time -v beadpack moduli OUT.h5`) and stop",
     )
     args = ap.parse_args(argv)
+    if args.save_state:  # refused before any work: a tiling is minutes of it at k = 3
+        from pathlib import Path
+
+        if Path(args.save_state).exists():
+            raise SystemExit(f"error: --save-state {args.save_state} exists; remove it first")
+        if not (args.state and args.state.endswith(".h5")) or args.replicate < 2:
+            raise SystemExit(f"error: --save-state needs an .h5 --state and --replicate >= 2 (got --state "
+                             f"{args.state}, --replicate {args.replicate})")  # fmt: skip
     print(f"CHOLMOD available: {HAVE_CHOLMOD}")
     states = []
     if args.state:

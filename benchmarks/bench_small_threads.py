@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 import numba as nb
 
@@ -43,6 +44,10 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--rounds", type=int, default=2)
     args = ap.parse_args(argv)
+    if not Path(args.state).is_file():
+        raise SystemExit(f"error: state {args.state} is not a file")
+    if args.steps < 1 or args.rounds < 1:
+        raise SystemExit(f"error: --steps = {args.steps} and --rounds = {args.rounds} must both be >= 1")
     cases = [("1 thread", 1, dynamics.SERIAL_BELOW), ("2 threads, forced", 2, 0),
              ("2 threads, default", 2, dynamics.SERIAL_BELOW)]  # fmt: skip
     for k in range(args.rounds):
