@@ -15,7 +15,7 @@ from beadpack.core.errors import NotEquilibrated, ParameterError, SingularBackbo
 from beadpack.core.material import GLASS
 from beadpack.elastic import solvers
 from beadpack.elastic.amg import HAVE_PYAMG
-from beadpack.elastic.assembly import assemble
+from beadpack.elastic.assembly import _galerkin, assemble
 from beadpack.elastic.corrections import _FullSolve
 from beadpack.elastic.moduli import MODULI_CRITERIA, moduli
 from beadpack.elastic.nullspace import _mechanism_check, _reduce
@@ -272,6 +272,43 @@ def test_null_space_methods_agree(two_contact):
         tol = max(SOLVER_ACCURACY[s], SOLVER_ACCURACY[ref_solver])
         assert r.Delta2_dev == pytest.approx(ref.Delta2_dev, rel=tol), (ns, s)
         assert r.Delta2_iso == pytest.approx(ref.Delta2_iso, rel=tol), (ns, s)
+
+
+def test_block_assembly_is_exactly_symmetric_and_equals_the_product_of_its_factors(two_contact):
+    p, _ = two_contact
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        sysm = assemble(p)
+    K = sysm.K_uu
+    assert (K != K.T).nnz == 0  # bit for bit, which the Cholesky factor's one triangle relies on
+    ref = (sysm.G_u.T @ _block_diag(sysm.k_blocks) @ sysm.G_u).toarray()  # K = ᵀG 𝒦 G, eq. (14)
+    assert np.abs(K.toarray() - ref).max() <= 1e-14 * np.abs(ref).max()
+    Ke = sysm.G_u.T @ (_block_diag(sysm.k_blocks) @ sysm.G_e)
+    assert np.abs(sysm.K_ue - Ke).max() <= 1e-14 * np.abs(Ke).max()
+    # the reduction keeps it: Qᵀ K Q by blocks, symmetric bit for bit, equal to the product
+    red = _reduce(sysm, "eliminate")
+    assert sysm.floppy_grain.size >= 1 and (red.K != red.K.T).nnz == 0
+    QKQ = (red.Q.T @ K @ red.Q).toarray()
+    assert np.abs(red.K.toarray() - QKQ).max() <= 1e-14 * np.abs(QKQ).max()
+
+
+def test_galerkin_sums_repeated_pairs_and_a_self_image_like_the_dense_product():
+    rng = np.random.default_rng(4)
+    # contacts between grains (0,1), (1,0) again, (2,1), (0,2) and a grain against its own image (3,3)
+    pi, pj = np.array([0, 1, 2, 0, 3]), np.array([1, 0, 1, 2, 3])
+    m, ng, nd = pi.size, 4, 6
+    A_i, A_j = rng.standard_normal((m, 3, nd)), rng.standard_normal((m, 3, nd))
+    k = rng.standard_normal((m, 3, 3))
+    k = k @ np.swapaxes(k, 1, 2)  # symmetric contact stiffnesses
+    K = _galerkin(A_i, A_j, k, pi, pj, ng)
+    ref = np.zeros((nd * ng, nd * ng))
+    for c in range(m):
+        G = np.zeros((3, nd * ng))
+        G[:, nd * pi[c] : nd * pi[c] + nd] += A_i[c]
+        G[:, nd * pj[c] : nd * pj[c] + nd] += A_j[c]
+        ref += G.T @ k[c] @ G
+    assert (K != K.T).nnz == 0
+    assert np.abs(K.toarray() - ref).max() <= 1e-13 * np.abs(ref).max()
 
 
 @pytest.mark.skipif(not HAVE_CHOLMOD, reason="scikit-sparse not installed")

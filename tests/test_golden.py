@@ -23,6 +23,10 @@ RTOL = 1e-12
 #: numpy 2.4.6 and numba 0.68.1), so they are
 #: compared to RTOL of 1
 RESIDUALS = {"imbalance": {"force", "torque", "stress_anisotropy"}}
+#: counts of stored entries, which depend on which exact cancellations round to 0.0 (the block assembly of #17
+#: stores 32 fewer round-off entries of K at n = 4000 than ᵀG𝒦G did, and AMG's operator complexity moved by
+#: 2e-5 while every modulus stayed within 1e-12): compared to this relative tolerance
+STRUCTURE_RTOL = {"operator_complexity": 1e-3}
 
 _spec = importlib.util.spec_from_file_location("golden_record", HERE / "record.py")
 record = importlib.util.module_from_spec(_spec)
@@ -40,6 +44,10 @@ def _compare(path: str, got, want, scale: float | None = None) -> list[str]:
         bad = [f"{path}: keys differ: {sorted(set(got) ^ set(want))}"] if set(got) != set(want) else []
         for k in want:
             if k in record.VOLATILE or k not in got:
+                continue
+            if k in STRUCTURE_RTOL:
+                if not math.isclose(got[k], want[k], rel_tol=STRUCTURE_RTOL[k]):
+                    bad.append(f"{path}.{k}: {got[k]!r} != {want[k]!r}")
                 continue
             bad += _compare(f"{path}.{k}", got[k], want[k], _residual_scale(path, k))
         return bad
@@ -103,3 +111,9 @@ def test_an_imbalance_ratio_is_compared_to_ulps_of_one_and_everything_else_to_it
     # a dimensional entry beside the ratios keeps its relative 1e-12
     drift = {"imbalance": {"force": 1.602611458920585e-05, "mean_force": 0.008265205558295649 * (1 + 1e-10)}}
     assert _compare("A0", drift, want) != []
+
+
+def test_an_entry_count_is_compared_to_its_structure_tolerance_and_a_real_change_is_caught():
+    want = {"solver_info": {"operator_complexity": 1.221545255668459, "iterations": 14}}
+    assert _compare("A", {"solver_info": {"operator_complexity": 1.2215724363562008, "iterations": 14}}, want) == []
+    assert _compare("A", {"solver_info": {"operator_complexity": 1.235, "iterations": 14}}, want) != []

@@ -11,13 +11,20 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 import scipy.sparse as sp
 
 from beadpack.core.errors import ParameterError
 from beadpack.elastic.geometric import _geometric_blocks
 from beadpack.elastic.options import StiffnessModel
-from beadpack.elastic.stiffness import _block_diag, contact_stiffness_blocks, rigidity_matrix
+from beadpack.elastic.stiffness import (
+    _contact_grains,
+    contact_stiffness_blocks,
+    rigidity_blocks,
+    rigidity_from_blocks,
+    strain_map,
+)
 from beadpack.engine.geometry import lever_arms
 from beadpack.engine.network import ContactNetwork, network_of
 from beadpack.engine.state import Contacts, Packing
@@ -98,6 +105,85 @@ def _floppy_modes(net: ContactNetwork):
     return g_s[0::2], mode
 
 
+@nb.njit(cache=True)
+def _add_contact_blocks(A_i, A_j, k, slots, data):  # pragma: no cover - compiled
+    """data[slots[c]] += the blocks (i, i), (j, j), (i, j), (j, i) of A_cᵀ 𝒦_c A_c, contact by contact.
+
+    ``slots[c]`` = (ii, jj, lo-hi, hi-lo): the (min, max) grain block gets M or Mᵀ (M = A_iᵀ 𝒦 A_j) and the
+    (max, min) block its exact transpose, in contact order, so K equals Kᵀ bit for bit; the diagonal blocks
+    get symmetrised terms.  A grain touching its own image (lo-hi = hi-lo) gets M + Mᵀ once.
+    """
+    m, _, nd = A_i.shape
+    kA_i = np.empty((3, nd))
+    kA_j = np.empty((3, nd))
+    for c in range(m):
+        for r in range(3):
+            for q in range(nd):
+                si = 0.0
+                sj = 0.0
+                for t in range(3):
+                    si += k[c, r, t] * A_i[c, t, q]
+                    sj += k[c, r, t] * A_j[c, t, q]
+                kA_i[r, q] = si
+                kA_j[r, q] = sj
+        ii, jj, up, lo = slots[c, 0], slots[c, 1], slots[c, 2], slots[c, 3]
+        for p in range(nd):
+            for q in range(p, nd):
+                xi = 0.0
+                yi = 0.0
+                xj = 0.0
+                yj = 0.0
+                for r in range(3):
+                    xi += A_i[c, r, p] * kA_i[r, q]
+                    yi += A_i[c, r, q] * kA_i[r, p]
+                    xj += A_j[c, r, p] * kA_j[r, q]
+                    yj += A_j[c, r, q] * kA_j[r, p]
+                vi = 0.5 * (xi + yi)
+                vj = 0.5 * (xj + yj)
+                data[ii, p, q] += vi
+                data[jj, p, q] += vj
+                if q != p:
+                    data[ii, q, p] += vi
+                    data[jj, q, p] += vj
+        for p in range(nd):
+            for q in range(nd):
+                x = 0.0  # M[p, q] = (A_iᵀ 𝒦 A_j)[p, q]
+                for r in range(3):
+                    x += A_i[c, r, p] * kA_j[r, q]
+                if up == lo:
+                    data[up, p, q] += x
+                    data[up, q, p] += x
+                elif ii < jj:  # slots follow the sorted keys: ii < jj exactly when grain i < grain j
+                    data[up, p, q] += x
+                    data[lo, q, p] += x
+                else:
+                    data[up, q, p] += x
+                    data[lo, p, q] += x
+
+
+def _galerkin(
+    A_i: np.ndarray, A_j: np.ndarray, k: np.ndarray, pi: np.ndarray, pj: np.ndarray, n_grains: int
+) -> sp.csr_matrix:
+    """K_uu = Σ_c A_cᵀ 𝒦_c A_c (eq. 14) from the contacts' (m, 3, nd) rigidity blocks, exactly symmetric.
+
+    The block pattern (one block per grain and per pair of touching grains) is found once by sorting the
+    block keys; :func:`_add_contact_blocks` sums the contacts into it.  This replaces the sparse products
+    and transposes of ᵀG 𝒦 G (3× faster at n = 4000) and needs no symmetrisation afterwards.
+    """
+    m, _, nd = A_i.shape
+    lo, hi = np.minimum(pi, pj).astype(np.int64), np.maximum(pi, pj).astype(np.int64)
+    key = np.concatenate([pi * n_grains + pi, pj * n_grains + pj, lo * n_grains + hi, hi * n_grains + lo])
+    ukey, slot = np.unique(key, return_inverse=True)
+    slots = np.ascontiguousarray(slot.reshape(4, m).T)
+    data = np.zeros((ukey.size, nd, nd))
+    _add_contact_blocks(A_i, A_j, k, slots, data)
+    brow, bcol = ukey // n_grains, ukey % n_grains
+    indptr = np.r_[0, np.cumsum(np.bincount(brow, minlength=n_grains))]
+    K = sp.bsr_matrix((data, bcol, indptr), shape=(nd * n_grains, nd * n_grains)).tocsr()
+    K.eliminate_zeros()
+    return K
+
+
 def assemble(
     packing: Packing, model: StiffnessModel | None = None, *, network: ContactNetwork | None = None
 ) -> StiffnessSystem:
@@ -117,15 +203,16 @@ def assemble(
     backbone = net.grains
     gidx = net.grain_index
     rotations = not model.frictionless
-    G_u, G_e = rigidity_matrix(c, gidx, backbone.size, rotations=rotations)
     k, KN, KT = contact_stiffness_blocks(c, packing.law.mu, model)
-    kd = _block_diag(k)
-    kG = kd @ G_u
-    K_uu = (G_u.T @ kG).tocsr()
-    K_uu = (0.5 * (K_uu + K_uu.T)).tocsr()  # exact symmetry for the Cholesky factor
-    kGe = kd @ G_e
-    K_ue = np.asarray(G_u.T @ kGe)
-    K_ee = G_e.T @ kGe
+    pi, pj = _contact_grains(c, gidx, "assemble")
+    A_i, A_j = rigidity_blocks(c, rotations)
+    G_u = rigidity_from_blocks(A_i, A_j, pi, pj, backbone.size)  # G of eqs. (7)–(9)
+    A_e = strain_map(c.branch)
+    G_e = A_e.reshape(3 * len(c), 6)
+    K_uu = _galerkin(A_i, A_j, k, pi, pj, backbone.size)
+    kA_e = k @ A_e
+    K_ue = np.asarray(G_u.T @ kA_e.reshape(3 * len(c), 6))
+    K_ee = np.einsum("mri,mrj->ij", A_e, kA_e)
     K_ee = 0.5 * (K_ee + K_ee.T)
     if rotations:
         fg, fm = _floppy_modes(net)

@@ -64,6 +64,29 @@ def _pick_pinned(sysm: StiffnessSystem, avoid: int = -1) -> int:
     return int(np.argmax(cnt))
 
 
+def _congruence(
+    K: sp.csr_matrix, plain: np.ndarray, fl: np.ndarray, Bf: sp.csr_matrix | None, symmetric: bool
+) -> sp.csr_matrix:
+    """Qᵀ K Q for Q = [identity columns at the DOFs ``plain`` | Bf on the floppy DOFs ``fl``], by blocks.
+
+    The plain block is a submatrix of K, exact (and exactly symmetric when K is).  For a symmetric K the
+    floppy rows are computed from the few rows ``fl`` and mirrored, and their own block is symmetrised, so the
+    result is symmetric bit for bit; no product touches the whole of K.
+    """
+    K_pp = K[plain][:, plain]
+    if Bf is None:
+        return K_pp.tocsr()
+    K_f = K[fl]
+    K_fp = Bf.T @ K_f[:, plain]
+    K_ff = Bf.T @ (K_f[:, fl] @ Bf)
+    if symmetric:
+        K_pf = K_fp.T
+        K_ff = 0.5 * (K_ff + K_ff.T)
+    else:
+        K_pf = K[plain][:, fl] @ Bf
+    return sp.vstack([sp.hstack([K_pp, K_pf], format="csr"), sp.hstack([K_fp, K_ff], format="csr")], format="csr")
+
+
 def _reduce(sysm: StiffnessSystem, method: str) -> _Reduced:
     nd, ndof = sysm.nd, sysm.ndof
     if method == "eliminate":
@@ -75,26 +98,21 @@ def _reduce(sysm: StiffnessSystem, method: str) -> _Reduced:
         fl_dofs = (nd * sysm.floppy_grain[:, None] + np.arange(nd)).ravel()
         plain[fl_dofs] = False
         plain_idx = np.flatnonzero(plain)
-        rows = [plain_idx]
-        cols = [np.arange(plain_idx.size)]
-        vals = [np.ones(plain_idx.size)]
         groups = [plain_idx // nd]
+        # U_full = Q U_red: identity columns for the plain DOFs, then each floppy grain's 5-vector basis
+        E = sp.csr_matrix((np.ones(plain_idx.size), (plain_idx, np.arange(plain_idx.size))), (ndof, plain_idx.size))
+        Q, Bf = E, None
         if sysm.floppy_grain.size:
             B = _householder_complements(sysm.floppy_mode)  # (f, 6, 5)
             f = B.shape[0]
-            base = plain_idx.size + 5 * np.arange(f)
-            r = (nd * sysm.floppy_grain[:, None, None] + np.arange(6)[None, :, None]) * np.ones((1, 1, 5), np.int64)
-            cc = (base[:, None, None] + np.arange(5)[None, None, :]) * np.ones((1, 6, 1), np.int64)
-            rows.append(r.ravel())
-            cols.append(cc.ravel())
-            vals.append(B.ravel())
+            r = (6 * np.arange(f)[:, None, None] + np.arange(6)[None, :, None]) * np.ones((1, 1, 5), np.int64)
+            cc = (5 * np.arange(f)[:, None, None] + np.arange(5)[None, None, :]) * np.ones((1, 6, 1), np.int64)
+            Bf = sp.csr_matrix((B.ravel(), (r.ravel(), cc.ravel())), shape=(6 * f, 5 * f))  # on the DOFs fl_dofs
+            F = sp.csr_matrix((np.ones(6 * f), (fl_dofs, np.arange(6 * f))), (ndof, 6 * f))
+            Q = sp.hstack([E, F @ Bf], format="csr")
             groups.append(np.repeat(sysm.floppy_grain, 5))
-        nred = plain_idx.size + 5 * sysm.floppy_grain.size
-        Q = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(ndof, nred))
-        K = (Q.T @ sysm.K_uu @ Q).tocsr()
-        if sysm.symmetric:
-            K = (0.5 * (K + K.T)).tocsr()
-        pre = None if sysm.K1_uu is None else (Q.T @ sysm.K1_uu @ Q).tocsr()
+        K = _congruence(sysm.K_uu, plain_idx, fl_dofs, Bf, sysm.symmetric)
+        pre = None if sysm.K1_uu is None else _congruence(sysm.K1_uu, plain_idx, fl_dofs, Bf, True)
         red = _Reduced(Q, K, np.asarray(Q.T @ sysm.K_ue), np.asarray(sysm.K_eu @ Q), np.concatenate(groups), p0, method)
         red.K_pre = pre
         return red

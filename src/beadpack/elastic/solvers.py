@@ -105,11 +105,16 @@ def group_ordering(K: sp.spmatrix, groups: np.ndarray) -> np.ndarray:
     n = K.shape[0]
     groups = np.asarray(groups, dtype=np.int64)
     ng = int(groups.max()) + 1 if n else 0
-    S = sp.csr_matrix((np.ones(n), (np.arange(n), groups)), shape=(n, ng))
-    pattern = abs(sp.csr_matrix(K))
-    G = (S.T @ pattern @ S).tocsc()
+    # the grain graph from one DOF row per grain (a contact couples every DOF of a grain to its neighbour's,
+    # so one row sees all the neighbours): 1/6 of the work of the full product Sᵀ|K|S, the same graph
+    first = np.full(ng, n, dtype=np.int64)
+    np.minimum.at(first, groups, np.arange(n))
+    has = np.flatnonzero(first < n)  # a group may have no DOF left (a pinned grain without rotations)
+    R = sp.csr_matrix(K)[first[has]]
+    G = sp.csr_matrix((np.ones(R.nnz), (np.repeat(has, np.diff(R.indptr)), groups[R.indices])), (ng, ng))
+    G = G + G.T
     G.data[:] = 1.0
-    G = G + sp.identity(ng, format="csc") * float(ng)  # a definite matrix of the same pattern, for analyze
+    G = (G + sp.identity(ng, format="csr") * float(ng)).tocsc()  # a definite matrix of the same pattern
     order = _cholmod_analyze(G, mode="simplicial", ordering_method="metis").P()
     rank = np.empty(ng, dtype=np.int64)
     rank[order] = np.arange(ng)
@@ -124,7 +129,9 @@ class _CholmodSolver(_Solver):
         t = time.perf_counter()
         # the DOFs in the order of the grain graph's METIS ordering (group_ordering), factorised as they come
         self.perm = group_ordering(K, groups)
-        A = sp.csc_matrix(sp.csr_matrix(K)[self.perm][:, self.perm])
+        A = sp.csr_matrix(K)[self.perm][:, self.perm]
+        # K is exactly symmetric (assembly and null-space reduction make it so), so its CSR arrays are its CSC
+        A = sp.csc_matrix((A.data, A.indices, A.indptr), shape=A.shape)
         # one symbolic analysis, kept for a shifted retry
         self.f = _cholmod_analyze(A, mode="supernodal", ordering_method="natural")
         self.failure: _FactorFailure | None = None

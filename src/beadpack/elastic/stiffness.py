@@ -3,7 +3,7 @@
 * :func:`rigidity_matrix`: G of eqs. (7)–(9), the relative displacement δu_c of every contact
   from the grain displacements ũ, rotations R Δθ and the cell strain (Voigt, engineering shears;
   :func:`strain_map` is its strain block ε·r_c), with the lever arms of
-  :func:`beadpack.engine.geometry.lever_arms`;
+  :func:`beadpack.engine.geometry.lever_arms`; per contact, :func:`rigidity_blocks`;
 * :func:`contact_stiffness_blocks`: 𝒦_c = K_N nn + K_T (1 − nn) (eq. 6), K_N and K_T from the
   Hertz–Mindlin law of the contacts (eqs. 3–4, :mod:`beadpack.engine.hertz`), with the variants
   of a :class:`~beadpack.elastic.options.StiffnessModel` (A00: K_T = 0; eq. A3: slip).
@@ -73,6 +73,34 @@ def _tangent_frame(normal: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.nd
     return t1, t2
 
 
+def rigidity_blocks(c: Contacts, rotations: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """The two (m, 3, nd) blocks of each contact's row of G (eqs. 7–9): δu_c = A_i (ũ_i, R_iΔθ_i) + A_j (ũ_j, R_jΔθ_j).
+
+    ``A_i = [1, −(l_i/R_i)[n]×]`` and ``A_j = [−1, −(l_j/R_j)[n]×]`` with the lever arms of
+    :func:`beadpack.engine.geometry.lever_arms`; nd = 6, or 3 (translations only) without rotations.
+    """
+    m = len(c)
+    nd = 6 if rotations else 3
+    A_i = np.zeros((m, 3, nd))
+    A_j = np.zeros((m, 3, nd))
+    A_i[:, :, :3] = np.eye(3)
+    A_j[:, :, :3] = -np.eye(3)
+    if rotations:
+        d, li, lj = lever_arms(c)
+        X = _cross_matrix(c.normal)  # δu ∋ -(l/R) [n]× w
+        A_i[:, :, 3:] = -(li / c.r_i)[:, None, None] * X
+        A_j[:, :, 3:] = -(lj / c.r_j)[:, None, None] * X
+    return A_i, A_j
+
+
+def _contact_grains(c: Contacts, grain_index: np.ndarray, fn: str) -> tuple[np.ndarray, np.ndarray]:
+    pi = grain_index[c.i]
+    pj = grain_index[c.j]
+    if len(c) and (pi.min() < 0 or pj.min() < 0):
+        raise ParameterError(f"{fn}: a contact touches a grain without index (rattler?)")
+    return pi, pj
+
+
 def rigidity_matrix(
     c: Contacts, grain_index: np.ndarray, n_grains: int, rotations: bool = True
 ) -> tuple[sp.csr_matrix, np.ndarray]:
@@ -83,39 +111,26 @@ def rigidity_matrix(
     displacement ũ of local grain p, ``6p+3..6p+5`` its rotation ``R Δθ``
     (``3p..3p+2`` and no rotations when ``rotations=False``).  ``G_ε`` is the
     dense (3m, 6) strain block.  Rows ``3c..3c+2``: global components of δu_c.
-    Built from concatenated COO arrays, no loop over contacts.
+    Built from the blocks of :func:`rigidity_blocks` (exact zeros dropped), no loop over contacts.
     """
-    m = len(c)
-    pi = grain_index[c.i]
-    pj = grain_index[c.j]
-    if m and (pi.min() < 0 or pj.min() < 0):
-        raise ParameterError("rigidity_matrix: a contact touches a grain without index (rattler?)")
-    nd = 6 if rotations else 3
-    rows3 = 3 * np.arange(m)[:, None] + np.arange(3)[None, :]  # (m, 3)
-    rows, cols, vals = (
-        [rows3.ravel(), rows3.ravel()],
-        [
-            (nd * pi[:, None] + np.arange(3)).ravel(),
-            (nd * pj[:, None] + np.arange(3)).ravel(),
-        ],
-        [np.ones(3 * m), -np.ones(3 * m)],
-    )
-    if rotations:
-        d, li, lj = lever_arms(c)
-        X = _cross_matrix(c.normal)  # δu ∋ -(l/R) [n]× w
-        for p, lev, rad in ((pi, li, c.r_i), (pj, lj, c.r_j)):
-            blk = -(lev / rad)[:, None, None] * X
-            rr = np.broadcast_to(rows3[:, :, None], blk.shape)
-            cc = np.broadcast_to((nd * p[:, None] + 3 + np.arange(3))[:, None, :], blk.shape)
-            nz = blk != 0.0
-            rows.append(rr[nz])
-            cols.append(cc[nz])
-            vals.append(blk[nz])
-    G_u = sp.csr_matrix(
-        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(3 * m, nd * n_grains)
-    )
-    G_e = strain_map(c.branch).reshape(3 * m, 6)
+    pi, pj = _contact_grains(c, grain_index, "rigidity_matrix")
+    G_u = rigidity_from_blocks(*rigidity_blocks(c, rotations), pi, pj, n_grains)
+    G_e = strain_map(c.branch).reshape(3 * len(c), 6)
     return G_u, G_e
+
+
+def rigidity_from_blocks(
+    A_i: np.ndarray, A_j: np.ndarray, pi: np.ndarray, pj: np.ndarray, n_grains: int
+) -> sp.csr_matrix:
+    """G_u (3m, nd n_grains) from the blocks of :func:`rigidity_blocks` and the contacts' local grains."""
+    m, _, nd = A_i.shape
+    rows = np.broadcast_to((3 * np.arange(m)[:, None] + np.arange(3))[:, :, None], A_i.shape)
+    cols = [np.broadcast_to((nd * p[:, None] + np.arange(nd))[:, None, :], A_i.shape) for p in (pi, pj)]
+    r = np.concatenate([rows.ravel(), rows.ravel()])
+    cc = np.concatenate([x.ravel() for x in cols])
+    v = np.concatenate([A_i.ravel(), A_j.ravel()])
+    nz = v != 0.0
+    return sp.csr_matrix((v[nz], (r[nz], cc[nz])), shape=(3 * m, nd * n_grains))
 
 
 # ---------------------------------------------------------------------------
