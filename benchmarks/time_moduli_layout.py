@@ -1,10 +1,12 @@
-"""Time ``moduli()`` (CHOLMOD, one thread) on the tree before the redesign and on this one, alternating.
+"""Time ``moduli()`` (CHOLMOD) on an earlier tree and on this one, alternating.
 
     python benchmarks/time_moduli_layout.py [--state /work/scratch/A4000.h5] [--before /tmp/before/src]
-                                            [--repeat 3]
+                                            [--repeat 3] [--threads 1]
 
 Each repetition starts one fresh subprocess per tree, old first then new, with
-``OMP_NUM_THREADS=1`` and ``NUMBA_NUM_THREADS=1`` and ``PYTHONPATH`` set to that tree's ``src``.
+``OMP_NUM_THREADS`` and ``NUMBA_NUM_THREADS`` set to ``--threads`` and ``PYTHONPATH`` set to that tree's ``src``.
+Besides the whole call it prints the part outside the CHOLMOD solver's construction (``solver_info['factor_s']``:
+ordering, permutation and factorisation), where the factor's own run-to-run spread does not reach.
 A subprocess loads the state, makes one untimed warm-up call (lazy imports, first-touch
 allocations), then times one call: wall time and CPU time of the process.  Prints both medians
 per tree and the ratios new/old.  Run it on a quiet machine; CPU time is the steadier figure
@@ -68,13 +70,15 @@ def worker(state: str | None) -> dict:
         w0, c0 = time.perf_counter(), time.process_time()
         res = run(p)
         wall, cpu = time.perf_counter() - w0, time.process_time() - c0
-    return {"wall": wall, "cpu": cpu, "solver": res.solver, "B": float(res.B), "n": p.n,
+    factor = float(getattr(res, "solver_info", {}).get("factor_s", float("nan")))
+    return {"wall": wall, "cpu": cpu, "rest": wall - factor, "solver": res.solver, "B": float(res.B), "n": p.n,
             "beadpack": str(Path(beadpack.__file__).resolve())}  # fmt: skip
 
 
-def _spawn(src: Path, state: str | None) -> dict:
-    env = dict(os.environ, PYTHONPATH=str(src), OMP_NUM_THREADS="1", NUMBA_NUM_THREADS="1",
-               OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")  # fmt: skip
+def _spawn(src: Path, state: str | None, threads: int = 1) -> dict:
+    k = str(threads)
+    env = dict(os.environ, PYTHONPATH=str(src), OMP_NUM_THREADS=k, NUMBA_NUM_THREADS=k,
+               OPENBLAS_NUM_THREADS=k, MKL_NUM_THREADS=k)  # fmt: skip
     env.setdefault("NUMBA_CACHE_DIR", str(Path("/tmp") / ("numba_cache_" + str(src).strip("/").replace("/", "_"))))
     cmd = [sys.executable, __file__, "--worker"] + (["--state", state] if state else [])
     out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
@@ -88,26 +92,34 @@ def main(argv=None) -> int:
     ap.add_argument("--state", default=str(DEFAULT_STATE))
     ap.add_argument("--before", type=Path, default=DEFAULT_BEFORE)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.repeat < 1 or args.threads < 1:
+        ap.error(f"--repeat {args.repeat} and --threads {args.threads} must be at least 1")
+    if not args.worker and not (args.before / "beadpack").is_dir():
+        ap.error(f"--before {args.before} has no beadpack package (give an earlier tree's src)")
     state = args.state if args.state and Path(args.state).exists() else None
     if args.worker:
         print(json.dumps(worker(state)))
         return 0
     what = state or "diluted FCC stand-in, n = 4000"
-    print(f"state: {what}; solver cholmod, one thread; {args.repeat} alternating runs")
+    print(f"state: {what}; solver cholmod, {args.threads} thread(s); {args.repeat} alternating runs")
     runs: dict[str, list[dict]] = {"old": [], "new": []}
     for k in range(args.repeat):
         for tag, src in (("old", args.before), ("new", NEW_SRC)):
-            r = _spawn(src, state)
+            r = _spawn(src, state, args.threads)
             runs[tag].append(r)
-            print(f"  run {k + 1} {tag}: wall {r['wall']:.3f} s, cpu {r['cpu']:.3f} s ({r['solver']}, n = {r['n']}, "
+            print(f"  run {k + 1} {tag}: wall {r['wall']:.3f} s, cpu {r['cpu']:.3f} s, outside the factor "
+                  f"{r['rest']:.3f} s ({r['solver']}, n = {r['n']}, "
                   f"B = {r['B']:.6e} Pa, {r['beadpack']})")  # fmt: skip
-    med = {tag: {m: statistics.median(r[m] for r in rs) for m in ("wall", "cpu")} for tag, rs in runs.items()}
+    med = {tag: {m: statistics.median(r[m] for r in rs) for m in ("wall", "cpu", "rest")} for tag, rs in runs.items()}
     for tag in ("old", "new"):
-        print(f"median {tag}: wall {med[tag]['wall']:.3f} s, cpu {med[tag]['cpu']:.3f} s")
+        print(f"median {tag}: wall {med[tag]['wall']:.3f} s, cpu {med[tag]['cpu']:.3f} s, "
+              f"outside the factor {med[tag]['rest']:.3f} s")  # fmt: skip
     print(f"ratio new/old: wall {med['new']['wall'] / med['old']['wall']:.3f}, "
-          f"cpu {med['new']['cpu'] / med['old']['cpu']:.3f}")  # fmt: skip
+          f"cpu {med['new']['cpu'] / med['old']['cpu']:.3f}, outside the factor "
+          f"{med['new']['rest'] / med['old']['rest']:.3f}")  # fmt: skip
     if runs["old"][0]["B"] != runs["new"][0]["B"]:
         print(f"note: B differs: old {runs['old'][0]['B']!r}, new {runs['new'][0]['B']!r}")
     return 0

@@ -334,6 +334,33 @@ def test_amg_and_cg_agree(rand_t, frictionless):
 
 
 @pytest.mark.skipif(not HAVE_PYAMG, reason="pyamg not installed")
+@pytest.mark.parametrize("colouring", [False, True])
+def test_amg_cycle_is_a_symmetric_preconditioner_on_every_smoothing_path(rand_t, colouring):
+    # CG needs a symmetric positive M: the forward sweeps before the coarse correction and the exact reverse after
+    # it make it so on the serial path, on the multicolour path (forced on every level here) and in the
+    # eight-column register kernels that padded() right-hand sides take
+    from beadpack.elastic.amg import WIDTH, AMGPreconditioner, _Csr, padded
+    from beadpack.elastic.nullspace import _near_null
+
+    sysm = assemble(rand_t)
+    red = _reduce(sysm, "eliminate")
+    pre = AMGPreconditioner(red.K, _near_null(rand_t, sysm, red), red.groups, colouring=colouring, parallel_min_rows=0)
+    assert (pre.info["colours"] is not None) == colouring
+    n = red.K.shape[0]
+    rng = np.random.default_rng(2)
+    for k in (3, WIDTH):
+        X, Y = rng.standard_normal((n, k)), rng.standard_normal((n, k))
+        MX, MY = pre(padded(X))[:, :k], pre(padded(Y))[:, :k]
+        assert np.allclose(np.einsum("ij,ij->j", Y, MX), np.einsum("ij,ij->j", X, MY), rtol=1e-10, atol=0)
+        assert np.all(np.einsum("ij,ij->j", X, MX) > 0)
+    # the register kernels (k = WIDTH, padded) and the generic loop (k = 3 unpadded) sum alike, column by column
+    assert np.allclose(pre(padded(X[:, :3]))[:, :3], pre(np.ascontiguousarray(X[:, :3])), rtol=1e-13, atol=0)
+    P = rng.standard_normal((n, WIDTH))
+    assert np.allclose(_Csr(red.K) @ P, red.K @ P, rtol=0, atol=1e-13 * np.abs(red.K @ P).max())
+    assert padded(np.ones((4, 2))).shape == (4, WIDTH) and not padded(np.ones((4, 2)))[:, 2:].any()
+
+
+@pytest.mark.skipif(not HAVE_PYAMG, reason="pyamg not installed")
 def test_rigid_body_modes_are_null_vectors_of_K(rand_t):
     # the AMG coarse spaces: rigid translations and rotations (grains turning with the cluster) of a
     # cluster cost no energy, so K·B vanishes on grains whose contacts all lie inside it

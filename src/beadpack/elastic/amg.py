@@ -30,11 +30,54 @@ except ImportError:  # pragma: no cover - depends on the environment
     HAVE_PYAMG = False
 
 
+#: the kernels below keep WIDTH right-hand sides in registers; :func:`padded` widens fewer to WIDTH zero-padded
+#: columns.  Eight doubles are one cache line per gathered row of X: the six load cases and the mechanism probe of
+#: ``moduli`` (7 columns) ran 1.6× slower through the generic loop (n = 4000, 2 threads).
+WIDTH = 8
+
+
+#: levels with fewer rows are smoothed by the serial Gauss–Seidel sweep even when numba has several threads
+PARALLEL_MIN_ROWS = 10_000
+
+
+def padded(B: np.ndarray) -> np.ndarray:
+    """B (n, k) as a C-contiguous (n, WIDTH) array with zero columns after the k given, when k < WIDTH."""
+    B = np.ascontiguousarray(B, dtype=np.float64)
+    if B.ndim != 2 or B.shape[1] >= WIDTH:
+        return B
+    out = np.zeros((B.shape[0], WIDTH))
+    out[:, : B.shape[1]] = B
+    return out
+
+
+@nb.njit(cache=True, inline="always")
+def _row_times8(indptr, indices, data, X, i, s):  # pragma: no cover - compiled
+    """The tuple s (8 values) minus row i of A times X (n, 8), accumulated in registers."""
+    s0, s1, s2, s3, s4, s5, s6, s7 = s
+    for p in range(indptr[i], indptr[i + 1]):
+        a = data[p]
+        j = indices[p]
+        s0 -= a * X[j, 0]
+        s1 -= a * X[j, 1]
+        s2 -= a * X[j, 2]
+        s3 -= a * X[j, 3]
+        s4 -= a * X[j, 4]
+        s5 -= a * X[j, 5]
+        s6 -= a * X[j, 6]
+        s7 -= a * X[j, 7]
+    return s0, s1, s2, s3, s4, s5, s6, s7
+
+
 @nb.njit(cache=True, parallel=True)
 def _spmm(indptr, indices, data, X, out):  # pragma: no cover - compiled
     """out = A X for CSR A and a row-major dense X (n, k)."""
     n, k = out.shape
     for i in nb.prange(n):
+        if k == WIDTH:
+            s = _row_times8(indptr, indices, data, X, i, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+            for c in range(WIDTH):
+                out[i, c] = -s[c]
+            continue
         for c in range(k):
             out[i, c] = 0.0
         for p in range(indptr[i], indptr[i + 1]):
@@ -46,8 +89,16 @@ def _spmm(indptr, indices, data, X, out):  # pragma: no cover - compiled
 
 @nb.njit(cache=True, inline="always")
 def _relax_row(indptr, indices, data, inv_diag, X, B, i, acc):  # pragma: no cover - compiled
-    """Gauss–Seidel update of row i for every right-hand side (``acc``: scratch of length k)."""
+    """Gauss–Seidel update of row i for every right-hand side (``acc``: scratch of length k ≠ WIDTH)."""
     k = X.shape[1]
+    d = inv_diag[i]
+    if k == WIDTH:
+        s = _row_times8(
+            indptr, indices, data, X, i, (B[i, 0], B[i, 1], B[i, 2], B[i, 3], B[i, 4], B[i, 5], B[i, 6], B[i, 7])
+        )
+        for c in range(WIDTH):
+            X[i, c] += s[c] * d
+        return
     for c in range(k):
         acc[c] = B[i, c]
     for p in range(indptr[i], indptr[i + 1]):
@@ -55,7 +106,6 @@ def _relax_row(indptr, indices, data, inv_diag, X, B, i, acc):  # pragma: no cov
         j = indices[p]
         for c in range(k):
             acc[c] -= a * X[j, c]
-    d = inv_diag[i]
     for c in range(k):
         X[i, c] += acc[c] * d
 
@@ -186,6 +236,7 @@ class AMGPreconditioner:
         max_coarse: int = 100,
         sweeps: int = 2,
         colouring: bool | None = None,
+        parallel_min_rows: int = PARALLEL_MIN_ROWS,
         **amg_options,
     ):
         if not HAVE_PYAMG:
@@ -208,7 +259,12 @@ class AMGPreconditioner:
             A = _Csr(lev.A)
             # the fine level relaxes a grain's DOFs together, coarser levels one DOF at a time
             if self.colouring:
-                self.order.append(colour_groups(sp.csr_matrix(lev.A), groups if li == 0 else None))
+                # a small level is relaxed serially, in row order: its colours (60 for the 2184 DOFs of level 1 at
+                # n = 4000) would each cost a parallel region for little work
+                parallel = lev.A.shape[0] >= parallel_min_rows
+                self.order.append(
+                    colour_groups(sp.csr_matrix(lev.A), groups if li == 0 else None) if parallel else None
+                )
             d = sp.csr_matrix(lev.A).diagonal()
             self.A.append(A)
             self.inv_diag.append(np.where(d > 0, 1.0 / np.where(d > 0, d, 1.0), 0.0))
@@ -218,14 +274,14 @@ class AMGPreconditioner:
         self.coarse = np.linalg.pinv(0.5 * (Ac + Ac.T), hermitian=True)
         self.info = {
             "setup_s": time.perf_counter() - t,
-            "colours": [int(o[2].size - 1) for o in self.order] if self.colouring else None,
+            "colours": [None if o is None else int(o[2].size - 1) for o in self.order] if self.colouring else None,
             "levels": [int(lv.A.shape[0]) for lv in ml.levels],
             "operator_complexity": float(ml.operator_complexity()),
         }
 
     def _smooth(self, level: int, X: np.ndarray, B: np.ndarray, forward: bool) -> None:
         A = self.A[level]
-        if self.colouring:
+        if self.colouring and self.order[level] is not None:
             rows, gp, cp = self.order[level]
             _gauss_seidel(A.indptr, A.indices, A.data, self.inv_diag[level], X, B, rows, gp, cp, forward)
         else:

@@ -27,7 +27,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from beadpack.core.errors import ParameterError
-from beadpack.elastic.amg import HAVE_PYAMG, AMGPreconditioner, _Csr
+from beadpack.elastic.amg import HAVE_PYAMG, AMGPreconditioner, _Csr, padded
 from beadpack.elastic.options import SOLVER_METHODS
 
 try:  # optional fast path
@@ -202,6 +202,7 @@ class _BlockCG(_Solver):
         self.maxiter = maxiter or max(2000, 4 * K.shape[0])
         self.name = name
         self.info = {"iterations": []}
+        self.padded = preconditioner is not None
         if preconditioner is None:
             Mj = _block_jacobi(self.K, groups)
             self.M = lambda R: Mj @ R
@@ -216,6 +217,9 @@ class _BlockCG(_Solver):
         vec = B.ndim == 1
         if vec:
             B = B[:, None]
+        k = B.shape[1]
+        if self.padded:
+            B = padded(B)  # zero columns up to the AMG kernels' register width; they stay zero
         M = self.M
         X = np.zeros_like(B)
         R = B.copy()
@@ -247,6 +251,7 @@ class _BlockCG(_Solver):
                 stacklevel=3,
             )
         self.info["iterations"].append(it)
+        X = X[:, :k]
         return X[:, 0] if vec else X
 
 
