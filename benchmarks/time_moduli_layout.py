@@ -1,7 +1,7 @@
 """Time ``moduli()`` (CHOLMOD) on an earlier tree and on this one, alternating.
 
     python benchmarks/time_moduli_layout.py [--state /work/scratch/A4000.h5] [--before /tmp/before/src]
-                                            [--repeat 3] [--threads 1]
+                                            [--repeat 3] [--threads 1] [--solver cholmod]
 
 Each repetition starts one fresh subprocess per tree, old first then new, with
 ``OMP_NUM_THREADS`` and ``NUMBA_NUM_THREADS`` set to ``--threads`` and ``PYTHONPATH`` set to that tree's ``src``.
@@ -44,26 +44,26 @@ def _packing(state: str | None):
     return diluted_fcc(4000)
 
 
-def _call():
-    """One moduli call with CHOLMOD, in whichever layout is importable."""
+def _call(method: str = "cholmod"):
+    """One moduli call with ``method`` (CHOLMOD by default), in whichever layout is importable."""
     try:
         from beadpack.elastic.moduli import moduli
         from beadpack.elastic.options import SolverOptions
 
-        return lambda p: moduli(p, solver=SolverOptions(method="cholmod"))
+        return lambda p: moduli(p, solver=SolverOptions(method=method))
     except ImportError:  # the tree before the redesign
         from beadpack.elasticity import moduli
 
-        return lambda p: moduli(p, solver="cholmod")
+        return lambda p: moduli(p, solver=method)
 
 
-def worker(state: str | None) -> dict:
+def worker(state: str | None, method: str = "cholmod") -> dict:
     import time
 
     import beadpack
 
     p = _packing(state)
-    run = _call()
+    run = _call(method)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         run(p)  # warm-up
@@ -75,12 +75,12 @@ def worker(state: str | None) -> dict:
             "beadpack": str(Path(beadpack.__file__).resolve())}  # fmt: skip
 
 
-def _spawn(src: Path, state: str | None, threads: int = 1) -> dict:
+def _spawn(src: Path, state: str | None, threads: int = 1, method: str = "cholmod") -> dict:
     k = str(threads)
     env = dict(os.environ, PYTHONPATH=str(src), OMP_NUM_THREADS=k, NUMBA_NUM_THREADS=k,
                OPENBLAS_NUM_THREADS=k, MKL_NUM_THREADS=k)  # fmt: skip
     env.setdefault("NUMBA_CACHE_DIR", str(Path("/tmp") / ("numba_cache_" + str(src).strip("/").replace("/", "_"))))
-    cmd = [sys.executable, __file__, "--worker"] + (["--state", state] if state else [])
+    cmd = [sys.executable, __file__, "--worker", "--solver", method] + (["--state", state] if state else [])
     out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
     if out.returncode != 0:
         raise RuntimeError(f"worker with PYTHONPATH={src} failed:\n{out.stderr[-3000:]}")
@@ -93,6 +93,7 @@ def main(argv=None) -> int:
     ap.add_argument("--before", type=Path, default=DEFAULT_BEFORE)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--solver", default="cholmod", choices=["cholmod", "amg", "cg", "auto"])
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.repeat < 1 or args.threads < 1:
@@ -101,14 +102,14 @@ def main(argv=None) -> int:
         ap.error(f"--before {args.before} has no beadpack package (give an earlier tree's src)")
     state = args.state if args.state and Path(args.state).exists() else None
     if args.worker:
-        print(json.dumps(worker(state)))
+        print(json.dumps(worker(state, args.solver)))
         return 0
     what = state or "diluted FCC stand-in, n = 4000"
-    print(f"state: {what}; solver cholmod, {args.threads} thread(s); {args.repeat} alternating runs")
+    print(f"state: {what}; solver {args.solver}, {args.threads} thread(s); {args.repeat} alternating runs")
     runs: dict[str, list[dict]] = {"old": [], "new": []}
     for k in range(args.repeat):
         for tag, src in (("old", args.before), ("new", NEW_SRC)):
-            r = _spawn(src, state, args.threads)
+            r = _spawn(src, state, args.threads, args.solver)
             runs[tag].append(r)
             print(f"  run {k + 1} {tag}: wall {r['wall']:.3f} s, cpu {r['cpu']:.3f} s, outside the factor "
                   f"{r['rest']:.3f} s ({r['solver']}, n = {r['n']}, "

@@ -225,6 +225,12 @@ def test_auto_solver_choice(monkeypatch, cholmod, pyamg, big, want):
     assert solvers.choose_method(ndof) == want
     # without the rigid-body modes AMG is not possible
     assert solvers.choose_method(ndof, amg_possible=False) == ("cholmod" if cholmod else "cg")
+    # a well-coordinated backbone takes AMG from AMG_DENSE_MIN_DOF; a loose one, or a smaller system, does not
+    mid, z = solvers.AMG_DENSE_MIN_DOF, solvers.AMG_DENSE_Z_STAR
+    assert solvers.choose_method(mid, z_star=z) == ("amg" if pyamg else ("cholmod" if cholmod else "cg"))
+    assert solvers.choose_method(mid, z_star=z - 0.01) == solvers.choose_method(mid)
+    assert solvers.choose_method(mid - 1, z_star=z) == solvers.choose_method(mid - 1)
+    assert solvers.choose_method(mid, z_star=z, amg_possible=False) == ("cholmod" if cholmod else "cg")
 
 
 def test_auto_solver_in_moduli(rand0, monkeypatch):
@@ -234,6 +240,13 @@ def test_auto_solver_in_moduli(rand0, monkeypatch):
     with pytest.raises(ParameterError, match="scikit-sparse"):
         moduli(rand0, solver=SolverOptions(method="cholmod"))
     if HAVE_PYAMG:
+        # moduli passes the backbone's z* on: a dense state from AMG_DENSE_MIN_DOF, any state from AMG_MIN_DOF
+        monkeypatch.setattr(solvers, "AMG_DENSE_MIN_DOF", 10)
+        z_star = moduli(rand0).to_dict()["z_star"]
+        monkeypatch.setattr(solvers, "AMG_DENSE_Z_STAR", z_star - 0.01)
+        assert moduli(rand0).solver == "amg-cg"
+        monkeypatch.setattr(solvers, "AMG_DENSE_Z_STAR", z_star + 0.01)
+        assert moduli(rand0).solver == "cg"
         monkeypatch.setattr(solvers, "AMG_MIN_DOF", 10)
         assert moduli(rand0).solver == "amg-cg"
 

@@ -34,7 +34,9 @@ CHOLMOD (scikit-sparse, METIS ordering) below ``AMG_MIN_DOF`` reduced DOFs
 (n ≲ 10 000) when it is installed, else solved by block-Jacobi preconditioned
 conjugate gradients; above, where the factor's dense periodic separator makes it
 cost ∝ ndof², by conjugate gradients preconditioned with algebraic multigrid on the
-grains' rigid-body modes (:mod:`beadpack.elastic.amg`, pyamg) when installed.
+grains' rigid-body modes (:mod:`beadpack.elastic.amg`, pyamg) when installed, and so
+already from ``AMG_DENSE_MIN_DOF`` on a well-coordinated backbone (z* ≥ 5.5), whose
+factor is the densest (:func:`beadpack.elastic.solvers.choose_method`).
 
 Where things are: the options objects in :mod:`beadpack.elastic.options`, G and 𝒦 in
 :mod:`beadpack.elastic.stiffness`, K in :mod:`beadpack.elastic.assembly`, K⁽²⁾ in
@@ -257,7 +259,8 @@ def moduli(
     (``"auto"``, ``"cholmod"``, ``"cg"``, ``"amg"``; what auto takes is
     :func:`beadpack.elastic.solvers.choose_method`: CHOLMOD below :data:`AMG_MIN_DOF` reduced
     DOFs when installed, else block-Jacobi CG; AMG-preconditioned CG above when pyamg is
-    installed), ``null_space`` (``"eliminate"`` or ``"penalty"``), ``seed`` (of the randomised
+    installed, and from :data:`AMG_DENSE_MIN_DOF` on a backbone with z* ≥ 5.5), ``null_space``
+    (``"eliminate"`` or ``"penalty"``), ``seed`` (of the randomised
     mechanism check).
 
     ``network``: the state's :class:`~beadpack.engine.network.ContactNetwork`, built with the
@@ -371,10 +374,11 @@ def moduli(
     sysm = assemble(packing, model, network=net)
     red = _reduce(sysm, solver.null_space)
     kbar = sysm.mean_KN
+    z_star = 2.0 * len(sysm.contacts) / sysm.n_backbone  # the backbone's coordination, for the "auto" solver
     floor = load_floor(sysm)
     if sysm.symmetric:
         rigid = lambda: _near_null(packing, sysm, red)  # noqa: E731 - evaluated only if AMG is chosen
-        slv = _make_solver(red.K, red.groups, solver.method, near_null=rigid, shift=1e-12 * kbar)
+        slv = _make_solver(red.K, red.groups, solver.method, near_null=rigid, shift=1e-12 * kbar, z_star=z_star)
         exc = getattr(slv, "failure", None)
         if exc is not None:
             # a null vector: the factor was redone with a tiny shift, so that the randomised solve below
@@ -397,6 +401,7 @@ def moduli(
             red.K_pre,
             near_null=lambda: _near_null(packing, sysm, red),
             shift=1e-12 * kbar,
+            z_star=z_star,
         )
     rng = np.random.default_rng(solver.seed)
     z = rng.standard_normal(red.K.shape[0])

@@ -292,11 +292,11 @@ class _GMRESSolver(_Solver):
     """Non-symmetric grain block (geometric stiffness): GMRES preconditioned by the constitutive block K⁽¹⁾."""
 
     def __init__(self, K: sp.csr_matrix, groups: np.ndarray, base: str, pre: sp.csr_matrix, rtol: float = 1e-12,
-                 near_null=None, shift: float = 0.0):  # fmt: skip
+                 near_null=None, shift: float = 0.0, z_star: float | None = None):  # fmt: skip
         self.K = K.tocsr()
         # K⁽¹⁾ may hold a floppy mode that K⁽²⁾ stiffens (seen: D, n = 4000, 10 MPa): a preconditioner need not be
         # exact, so a singular one is factorised with the same tiny shift as the symmetric path's retry
-        self.inner = _make_solver(pre, groups, base, near_null=near_null, shift=shift)
+        self.inner = _make_solver(pre, groups, base, near_null=near_null, shift=shift, z_star=z_star)
         self.name = f"gmres+{self.inner.name}"
         self.rtol = rtol
         self.info = {"inner": self.inner.info}
@@ -323,29 +323,40 @@ SOLVERS = SOLVER_METHODS
 #: (the factor's cost grows as ndof², the AMG solve's as ndof: measured 1.0 s against
 #: 1.4 s at n = 4000, 41 s against ≈ 10 s at n = 32 000)
 AMG_MIN_DOF = 60_000
+#: from this many reduced DOFs, "auto" already prefers AMG-CG on a well-coordinated backbone (z* ≥
+#: :data:`AMG_DENSE_Z_STAR`), whose Cholesky factor is the densest.  Measured at n = 4000, 2 threads, 2026-12-25
+#: (benchmarks/README.md): A, A0, B at 10 kPa (z* 6.04, 6.08, 5.80) 0.58–0.85 s with AMG-CG against 0.74–1.34 s
+#: with CHOLMOD; a quench at 3.2 MPa (z* 6.56) 0.82 against 1.27 s; but a loose D state (z* 4.59, 89 floppy
+#: grains) takes 77 CG iterations, 2.2 s, against CHOLMOD's 0.66 s; at n = 1600 (z* 6) CHOLMOD is faster
+AMG_DENSE_MIN_DOF = 18_000
+AMG_DENSE_Z_STAR = 5.5
 #: relative residual of the AMG-preconditioned CG: C is variational (error quadratic in the
 #: solve error).  Measured on the n = 32 000 C state against CHOLMOD: C to 9e-12 of its largest
 #: entry, Δ² to 2.5e-7 (1e-7: 4e-13 and 1e-8, for 30 % more iterations)
 AMG_RTOL = 1e-6
 
 
-def choose_method(ndof: int, *, amg_possible: bool = True) -> str:
+def choose_method(ndof: int, *, amg_possible: bool = True, z_star: float | None = None) -> str:
     """The solver ``"auto"`` takes for a reduced grain block of ``ndof`` DOFs, given the installed extras.
 
-    Below :data:`AMG_MIN_DOF`: ``"cholmod"`` when scikit-sparse is installed, else ``"cg"``
-    (block-Jacobi CG to 1e-9, more accurate than AMG-CG's 1e-6 and fast enough at that size).
-    From :data:`AMG_MIN_DOF` up: ``"amg"`` when pyamg is installed (and ``amg_possible``: the
-    rigid-body modes are known), else ``"cholmod"`` when installed, else ``"cg"``.
+    ``"amg"`` (AMG-preconditioned CG) when pyamg is installed and ``amg_possible`` (the rigid-body modes are
+    known), from :data:`AMG_MIN_DOF` up, or from :data:`AMG_DENSE_MIN_DOF` up when the backbone's coordination
+    ``z_star`` is at least :data:`AMG_DENSE_Z_STAR`; otherwise ``"cholmod"`` when scikit-sparse is installed,
+    else ``"cg"`` (block-Jacobi CG to 1e-9, more accurate than AMG-CG's 1e-6 and fast enough at that size).
     """
-    if ndof >= AMG_MIN_DOF and HAVE_PYAMG and amg_possible:
+    dense = z_star is not None and z_star >= AMG_DENSE_Z_STAR and ndof >= AMG_DENSE_MIN_DOF
+    if (ndof >= AMG_MIN_DOF or dense) and HAVE_PYAMG and amg_possible:
         return "amg"
     return "cholmod" if HAVE_CHOLMOD else "cg"
 
 
-def _make_solver(K: sp.csr_matrix, groups: np.ndarray, solver: str, near_null=None, shift: float = 0.0) -> _Solver:
-    """``near_null``: a function giving the rigid-body modes, called only when AMG is chosen."""
+def _make_solver(
+    K: sp.csr_matrix, groups: np.ndarray, solver: str, near_null=None, shift: float = 0.0, z_star: float | None = None
+) -> _Solver:
+    """``near_null``: a function giving the rigid-body modes, called only when AMG is chosen; ``z_star``: the
+    backbone's coordination, for ``"auto"`` (:func:`choose_method`)."""
     if solver == "auto":
-        solver = choose_method(K.shape[0], amg_possible=near_null is not None)
+        solver = choose_method(K.shape[0], amg_possible=near_null is not None, z_star=z_star)
     if solver == "cholmod":
         if not HAVE_CHOLMOD:
             raise ParameterError("solver = 'cholmod' needs scikit-sparse (pip install 'scikit-sparse<0.5')")
