@@ -57,7 +57,8 @@ def _call(method: str = "cholmod"):
         return lambda p: moduli(p, solver=method)
 
 
-def worker(state: str | None, method: str = "cholmod") -> dict:
+def worker(state: str | None, method: str = "cholmod", warmup: bool = True) -> dict:
+    import resource
     import time
 
     import beadpack
@@ -66,21 +67,25 @@ def worker(state: str | None, method: str = "cholmod") -> dict:
     run = _call(method)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        run(p)  # warm-up
+        if warmup:
+            run(p)  # warm-up
         w0, c0 = time.perf_counter(), time.process_time()
         res = run(p)
         wall, cpu = time.perf_counter() - w0, time.process_time() - c0
     factor = float(getattr(res, "solver_info", {}).get("factor_s", float("nan")))
-    return {"wall": wall, "cpu": cpu, "rest": wall - factor, "solver": res.solver, "B": float(res.B), "n": p.n,
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # peak resident set, MB
+    return {"wall": wall, "cpu": cpu, "rest": wall - factor, "rss_mb": rss, "solver": res.solver, "B": float(res.B),
+            "n": p.n,
             "beadpack": str(Path(beadpack.__file__).resolve())}  # fmt: skip
 
 
-def _spawn(src: Path, state: str | None, threads: int = 1, method: str = "cholmod") -> dict:
+def _spawn(src: Path, state: str | None, threads: int = 1, method: str = "cholmod", warmup: bool = True) -> dict:
     k = str(threads)
     env = dict(os.environ, PYTHONPATH=str(src), OMP_NUM_THREADS=k, NUMBA_NUM_THREADS=k,
                OPENBLAS_NUM_THREADS=k, MKL_NUM_THREADS=k)  # fmt: skip
     env.setdefault("NUMBA_CACHE_DIR", str(Path("/tmp") / ("numba_cache_" + str(src).strip("/").replace("/", "_"))))
     cmd = [sys.executable, __file__, "--worker", "--solver", method] + (["--state", state] if state else [])
+    cmd += [] if warmup else ["--no-warmup"]
     out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
     if out.returncode != 0:
         raise RuntimeError(f"worker with PYTHONPATH={src} failed:\n{out.stderr[-3000:]}")
@@ -94,6 +99,7 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--solver", default="cholmod", choices=["cholmod", "amg", "cg", "auto"])
+    ap.add_argument("--no-warmup", action="store_true", help="time the first call (large states; numba's cache warm)")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.repeat < 1 or args.threads < 1:
@@ -102,17 +108,17 @@ def main(argv=None) -> int:
         ap.error(f"--before {args.before} has no beadpack package (give an earlier tree's src)")
     state = args.state if args.state and Path(args.state).exists() else None
     if args.worker:
-        print(json.dumps(worker(state, args.solver)))
+        print(json.dumps(worker(state, args.solver, warmup=not args.no_warmup)))
         return 0
     what = state or "diluted FCC stand-in, n = 4000"
     print(f"state: {what}; solver {args.solver}, {args.threads} thread(s); {args.repeat} alternating runs")
     runs: dict[str, list[dict]] = {"old": [], "new": []}
     for k in range(args.repeat):
         for tag, src in (("old", args.before), ("new", NEW_SRC)):
-            r = _spawn(src, state, args.threads, args.solver)
+            r = _spawn(src, state, args.threads, args.solver, warmup=not args.no_warmup)
             runs[tag].append(r)
             print(f"  run {k + 1} {tag}: wall {r['wall']:.3f} s, cpu {r['cpu']:.3f} s, outside the factor "
-                  f"{r['rest']:.3f} s ({r['solver']}, n = {r['n']}, "
+                  f"{r['rest']:.3f} s, peak RSS {r['rss_mb']:.0f} MB ({r['solver']}, n = {r['n']}, "
                   f"B = {r['B']:.6e} Pa, {r['beadpack']})")  # fmt: skip
     med = {tag: {m: statistics.median(r[m] for r in rs) for m in ("wall", "cpu", "rest")} for tag, rs in runs.items()}
     for tag in ("old", "new"):
