@@ -74,10 +74,11 @@ def _tangent_frame(normal: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.nd
 
 
 def rigidity_blocks(c: Contacts, rotations: bool = True) -> tuple[np.ndarray, np.ndarray]:
-    """The two (m, 3, nd) blocks of each contact's row of G (eqs. 7–9): δu_c = A_i (ũ_i, R_iΔθ_i) + A_j (ũ_j, R_jΔθ_j).
+    """The two (m, 3, nd) blocks A_i, A_j of each contact's row of G (eqs. 7–9).
 
-    ``A_i = [1, −(l_i/R_i)[n]×]`` and ``A_j = [−1, −(l_j/R_j)[n]×]`` with the lever arms of
-    :func:`beadpack.engine.geometry.lever_arms`; nd = 6, or 3 (translations only) without rotations.
+    δu_c = A_i (ũ_i, R_iΔθ_i) + A_j (ũ_j, R_jΔθ_j), with ``A_i = [1, −(l_i/R_i)[n]×]`` and
+    ``A_j = [−1, −(l_j/R_j)[n]×]``, the lever arms from :func:`beadpack.engine.geometry.lever_arms`;
+    nd = 6, or 3 (translations only) without rotations.
     """
     m = len(c)
     nd = 6 if rotations else 3
