@@ -1,6 +1,7 @@
 """Algebraic multigrid preconditioner for the grain stiffness block K (eq. 14).
 
-Large packings (n ≳ 10 000) make the sparse Cholesky factor of K expensive: the
+Large packings (n ≳ 10 000), and well-coordinated ones from n ≈ 3000 (z* ≥ 5.5,
+:func:`beadpack.elastic.solvers.choose_method`), make the sparse Cholesky factor of K expensive: the
 periodic cell's top separator couples thousands of DOFs densely (measured for
 n = 32 000: 2.2e12 flops, 41 s on one core).  Smoothed-aggregation AMG
 (pyamg, Vaněk–Mandel–Brezina) builds a hierarchy whose coarse spaces contain
@@ -9,8 +10,9 @@ the grains' own rotations following, Δθ_i = ω), the near-null space of a
 contact network.  pyamg does the setup; the V-cycle here runs all
 right-hand sides at once (one pass over each matrix for every load case), with
 symmetric multicolour Gauss–Seidel smoothing (parallel over the grains of one
-colour), so that it is a symmetric positive
-preconditioner for the block CG of :mod:`beadpack.elastic.solvers`.
+colour; serial on levels under :data:`PARALLEL_MIN_ROWS` rows), so that it is a symmetric positive
+preconditioner for the block CG of :mod:`beadpack.elastic.solvers`.  Up to :data:`WIDTH` right-hand sides
+are held in registers (:func:`padded`).
 """
 
 from __future__ import annotations
