@@ -245,6 +245,8 @@ def test_auto_solver_in_moduli(rand0, monkeypatch):
         z_star = moduli(rand0).to_dict()["z_star"]
         monkeypatch.setattr(solvers, "AMG_DENSE_Z_STAR", z_star - 0.01)
         assert moduli(rand0).solver == "amg-cg"
+        # but not for GMRES's inner solver, applied at every iteration, where a factor is far faster
+        assert moduli(rand0, StiffnessModel(geometric=True)).solver == "gmres+cg"  # CHOLMOD is patched away here
         monkeypatch.setattr(solvers, "AMG_DENSE_Z_STAR", z_star + 0.01)
         assert moduli(rand0).solver == "cg"
         monkeypatch.setattr(solvers, "AMG_MIN_DOF", 10)

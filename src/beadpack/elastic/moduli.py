@@ -401,8 +401,8 @@ def moduli(
             red.K_pre,
             near_null=lambda: _near_null(packing, sysm, red),
             shift=1e-12 * kbar,
-            z_star=z_star,
-        )
+        )  # no z_star: GMRES applies its inner solver at every iteration, where a factor beats AMG-CG (2.6 s
+        # against 27 s for the geometric model of an n = 4000 A state), so the dense-backbone rule is not for it
     rng = np.random.default_rng(solver.seed)
     z = rng.standard_normal(red.K.shape[0])
     rhs = np.column_stack([red.K_ue, red.K @ z])

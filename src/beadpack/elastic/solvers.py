@@ -292,11 +292,11 @@ class _GMRESSolver(_Solver):
     """Non-symmetric grain block (geometric stiffness): GMRES preconditioned by the constitutive block K⁽¹⁾."""
 
     def __init__(self, K: sp.csr_matrix, groups: np.ndarray, base: str, pre: sp.csr_matrix, rtol: float = 1e-12,
-                 near_null=None, shift: float = 0.0, z_star: float | None = None):  # fmt: skip
+                 near_null=None, shift: float = 0.0):  # fmt: skip
         self.K = K.tocsr()
         # K⁽¹⁾ may hold a floppy mode that K⁽²⁾ stiffens (seen: D, n = 4000, 10 MPa): a preconditioner need not be
         # exact, so a singular one is factorised with the same tiny shift as the symmetric path's retry
-        self.inner = _make_solver(pre, groups, base, near_null=near_null, shift=shift, z_star=z_star)
+        self.inner = _make_solver(pre, groups, base, near_null=near_null, shift=shift)
         self.name = f"gmres+{self.inner.name}"
         self.rtol = rtol
         self.info = {"inner": self.inner.info}
