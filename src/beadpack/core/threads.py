@@ -38,9 +38,8 @@ def set_thread_defaults(environ: dict | None = None) -> dict:
     return done
 
 
-@contextmanager
-def at_most_threads(k: int) -> Iterator[None]:
-    """numba's thread count capped at ``k`` inside the block and restored after it.
+def cap_numba_threads(k: int) -> int:
+    """Cap numba's thread count at ``k`` from now on; returns the count before.
 
     Only ``numba.set_num_threads`` is used: changing ``NUMBA_NUM_THREADS`` in the environment of a process
     whose numba threads are running makes numba refuse to reload its configuration.
@@ -50,8 +49,17 @@ def at_most_threads(k: int) -> Iterator[None]:
     outer = numba.get_num_threads()
     if outer > k:
         numba.set_num_threads(k)
+    return outer
+
+
+@contextmanager
+def at_most_threads(k: int) -> Iterator[None]:
+    """numba's thread count capped at ``k`` inside the block (:func:`cap_numba_threads`) and restored after it."""
+    outer = cap_numba_threads(k)
     try:
         yield
     finally:
         if outer > k:
+            import numba
+
             numba.set_num_threads(outer)

@@ -374,11 +374,11 @@ def moduli(
     sysm = assemble(packing, model, network=net)
     red = _reduce(sysm, solver.null_space)
     kbar = sysm.mean_KN
-    z_star = 2.0 * len(sysm.contacts) / sysm.n_backbone  # the backbone's coordination, for the "auto" solver
+    stats = state_statistics(packing, network=net)  # before the solve: "auto" reads its z*
     floor = load_floor(sysm)
     if sysm.symmetric:
         rigid = lambda: _near_null(packing, sysm, red)  # noqa: E731 - evaluated only if AMG is chosen
-        slv = _make_solver(red.K, red.groups, solver.method, near_null=rigid, shift=1e-12 * kbar, z_star=z_star)
+        slv = _make_solver(red.K, red.groups, solver.method, near_null=rigid, shift=1e-12 * kbar, z_star=stats.z_star)
         exc = getattr(slv, "failure", None)
         if exc is not None:
             # a null vector: the factor was redone with a tiny shift, so that the randomised solve below
@@ -481,7 +481,6 @@ def moduli(
     S3[:3, :3] = S3_3
     P = imb["pressure"]
     mat = packing.material
-    stats = state_statistics(packing, network=net)
     est = estimates(packing, model, network=net, stats=stats)
     # fluctuations (eq. 28): ũ = -X ε for a strain ε; remove the null-space components
     U_full = _remove_null(-(red.Q @ X), sysm)  # (ndof, 6) per unit Voigt strain

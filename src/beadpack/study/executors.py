@@ -28,9 +28,9 @@ import sys
 import threading
 
 from beadpack.core.errors import ParameterError
+from beadpack.core.threads import cap_numba_threads
 from beadpack.core.validate import check_int, check_range
 from beadpack.study.spec import CampaignError
-from beadpack.study.steps import _limit_threads
 
 logger = logging.getLogger(__name__)
 
@@ -73,7 +73,7 @@ def _worker_init(parent_pid: int) -> None:
         os._exit(ORPHAN_EXIT)
     threading.Thread(target=_watchdog, args=(parent_pid, WATCHDOG_SECONDS), name="beadpack-watchdog",
                      daemon=True).start()  # fmt: skip
-    _limit_threads()
+    cap_numba_threads(1)  # one numba thread per worker: the pool already uses every core
 
 
 class _SerialExecutor:

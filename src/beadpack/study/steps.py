@@ -43,23 +43,6 @@ from beadpack.study.spec import (
 _CODE: str | None = None
 
 
-def _limit_threads() -> int | None:
-    """One numba thread for this step (the pool already uses every core); returns the previous count.
-
-    Only ``numba.set_num_threads`` is used: changing ``NUMBA_NUM_THREADS`` in the
-    environment of a process whose numba threads are running makes numba refuse
-    to reload its configuration.
-    """
-    try:
-        import numba
-
-        prev = numba.get_num_threads()
-        numba.set_num_threads(1)
-        return prev
-    except (ImportError, ValueError):  # pragma: no cover - numba is a dependency
-        return None
-
-
 def _report_dict(rep: Any) -> dict | None:
     if rep is None:
         return None
