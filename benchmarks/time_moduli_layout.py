@@ -10,8 +10,8 @@ ordering, permutation and factorisation), where the factor's own run-to-run spre
 A subprocess loads the state, makes one untimed warm-up call (lazy imports, first-touch
 allocations), then times one call: wall time and CPU time of the process.  Prints both medians
 per tree and the ratios new/old.  Run it on a quiet machine; CPU time is the steadier figure
-when other jobs share the cores.  Without ``--state`` (or if the file is missing) it times a
-diluted FCC stand-in of n = 4000 (``bench_moduli.diluted_fcc``).
+when other jobs share the cores.  Without ``--state`` (and the default file missing) it times a
+diluted FCC stand-in of n = 4000 (``bench_moduli.diluted_fcc``); a ``--state`` that is not a file is refused.
 """
 
 from __future__ import annotations
@@ -106,6 +106,8 @@ def main(argv=None) -> int:
         ap.error(f"--repeat {args.repeat} and --threads {args.threads} must be at least 1")
     if not args.worker and not (args.before / "beadpack").is_dir():
         ap.error(f"--before {args.before} has no beadpack package (give an earlier tree's src)")
+    if args.state != str(DEFAULT_STATE) and not Path(args.state).is_file():
+        ap.error(f"--state {args.state} is not a file (only the default state falls back to the FCC stand-in)")
     state = args.state if args.state and Path(args.state).exists() else None
     if args.worker:
         print(json.dumps(worker(state, args.solver, warmup=not args.no_warmup)))
