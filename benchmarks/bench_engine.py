@@ -36,6 +36,7 @@ def build_state(n: int, path: Path) -> None:
     from beadpack.protocols.gas import granular_gas, jam
     from beadpack.structure.microstructure import analyse
 
+    path.parent.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     # a timing state needs density and contacts, not a converged equilibrium
     p = granular_gas(n, 0.45, seed=7, law=ContactLaw(mu=0.0))
@@ -54,7 +55,7 @@ def time_beadpack(state: Path, steps: int, threads: int, repeats: int, env: dict
     """Run the timing in a subprocess so the thread count is set before numba starts.
 
     ``env``: extra environment variables; ``OMP_WAIT_POLICY = "UNSET"`` removes the variable after beadpack's
-    import (which sets it, ``core/threads.py``), so that libgomp applies its own default.
+    import, so that libgomp applies its own default (with ``GOMP_SPINCOUNT``, if given; ``core/threads.py``).
     """
     code = f"""
 import json, os, time, numba
@@ -74,9 +75,13 @@ for _ in range({repeats}):
 c = p.contacts()
 print(json.dumps({{"seconds": out, "n": p.n, "pairs": int(p.pair_i.size), "contacts": len(c),
                   "dt": p.dt, "skin": p.skin, "rebuilds": sim.rebuilds, "layer": numba.threading_layer(),
-                  "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY")}}))
+                  "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY"),
+                  "gomp_spincount": os.environ.get("GOMP_SPINCOUNT")}}))
 """
     full = dict(os.environ, NUMBA_NUM_THREADS=str(max(threads, 1)), **(env or {}))
+    if env and "OMP_WAIT_POLICY" in env and "GOMP_SPINCOUNT" not in env:
+        # a spin count inherited from this process's beadpack import would override the policy in libgomp
+        full.pop("GOMP_SPINCOUNT", None)
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=full, check=True)
     d = json.loads(r.stdout.strip().splitlines()[-1])
     d["us_all"] = [s / (d["n"] * steps) * 1e6 for s in d["seconds"]]

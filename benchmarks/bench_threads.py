@@ -28,12 +28,38 @@ sys.path.insert(0, str(HERE))
 
 #: numba threading configurations: name -> environment
 #: (``OMP_WAIT_POLICY`` = "UNSET": removed after beadpack's import, so libgomp applies its own default,
-#: which spins; that was beadpack's behaviour before ``core/threads.py``)
+#: which spins 300 000 rounds, or ``GOMP_SPINCOUNT`` rounds where given; ``BEADPACK_ADAPTIVE_THREADS`` = "0":
+#: no fallback to one thread on a busy machine). The default (core/threads.py)
+#: spins 10 000 rounds and runs a simulation's chunks on one thread while another process holds a core.
 CONFIGS = {
-    "omp, libgomp's default": {"NUMBA_THREADING_LAYER": "omp", "OMP_WAIT_POLICY": "UNSET"},
-    "omp, passive (default)": {"NUMBA_THREADING_LAYER": "omp"},
-    "omp, spin 1k then sleep": {"NUMBA_THREADING_LAYER": "omp", "OMP_WAIT_POLICY": "UNSET", "GOMP_SPINCOUNT": "1000"},
-    "omp, spin 10k then sleep": {"NUMBA_THREADING_LAYER": "omp", "OMP_WAIT_POLICY": "UNSET", "GOMP_SPINCOUNT": "10000"},
+    "default (spin 10k, adaptive)": {"NUMBA_THREADING_LAYER": "omp"},
+    "omp, passive": {"NUMBA_THREADING_LAYER": "omp", "OMP_WAIT_POLICY": "PASSIVE", "BEADPACK_ADAPTIVE_THREADS": "0"},
+    "omp, libgomp's default": {
+        "NUMBA_THREADING_LAYER": "omp",
+        "OMP_WAIT_POLICY": "UNSET",
+        "BEADPACK_ADAPTIVE_THREADS": "0",
+    },
+    "omp, spin 1k then sleep": {
+        "NUMBA_THREADING_LAYER": "omp",
+        "GOMP_SPINCOUNT": "1000",
+        "BEADPACK_ADAPTIVE_THREADS": "0",
+    },
+    "omp, spin 3k then sleep": {
+        "NUMBA_THREADING_LAYER": "omp",
+        "GOMP_SPINCOUNT": "3000",
+        "BEADPACK_ADAPTIVE_THREADS": "0",
+    },
+    "omp, spin 10k, not adaptive": {"NUMBA_THREADING_LAYER": "omp", "BEADPACK_ADAPTIVE_THREADS": "0"},
+    "omp, spin 30k then sleep": {
+        "NUMBA_THREADING_LAYER": "omp",
+        "GOMP_SPINCOUNT": "30000",
+        "BEADPACK_ADAPTIVE_THREADS": "0",
+    },
+    "omp, spin 100k then sleep": {
+        "NUMBA_THREADING_LAYER": "omp",
+        "GOMP_SPINCOUNT": "100000",
+        "BEADPACK_ADAPTIVE_THREADS": "0",
+    },
     "workqueue": {"NUMBA_THREADING_LAYER": "workqueue"},
 }
 
@@ -47,7 +73,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--configs", nargs="+", metavar="NAME", help="a subset of the configurations (default: all)")
     args = ap.parse_args()
+    configs = CONFIGS
+    if args.configs:
+        unknown = [k for k in args.configs if k not in CONFIGS]
+        if unknown:
+            raise SystemExit(f"--configs: unknown {unknown!r}; choose from {list(CONFIGS)!r}")
+        configs = {k: CONFIGS[k] for k in args.configs}
 
     import bench_engine
     import lammps_peer
@@ -56,11 +89,10 @@ def main() -> None:
 
     state = bench_engine.CACHE / "dense_4000.h5"
     if not state.exists():
-        bench_engine.CACHE.mkdir(exist_ok=True)
         bench_engine.build_state(4000, state)
     p = load_packing(state)
     info = lammps_peer.find_lammps()
-    names = list(CONFIGS) + (["LAMMPS mpirun -np 2"] if info is not None else [])
+    names = list(configs) + (["LAMMPS mpirun -np 2"] if info is not None else [])
     times: dict[str, dict[str, list[float]]] = {k: {"quiet": [], "loaded": []} for k in names}
     layers = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -71,9 +103,12 @@ def main() -> None:
             for cond in ("quiet", "loaded"):
                 load = busy_process() if cond == "loaded" else None
                 try:
-                    for name, env in CONFIGS.items():
+                    for name, env in configs.items():
                         d = bench_engine.time_beadpack(state, args.steps, 2, 1, env=env)
-                        layers[name] = f"{d['layer']}, OMP_WAIT_POLICY={d['omp_wait_policy']}"
+                        layers[name] = (
+                            f"{d['layer']}, OMP_WAIT_POLICY={d['omp_wait_policy']}, "
+                            f"GOMP_SPINCOUNT={d['gomp_spincount']}"
+                        )
                         times[name][cond].append(d["us_all"][0])
                     if info is not None:
                         lm = lammps_peer.time_lammps(
@@ -100,7 +135,7 @@ def main() -> None:
     if info is not None:
         lam = result["configs"]["LAMMPS mpirun -np 2"]["slowdown"]
         print()
-        for k in CONFIGS:
+        for k in configs:
             s = result["configs"][k]["slowdown"]
             print(f"{k:<24} slowdown relative to LAMMPS's: {s / lam:.2f} (target <= 1.5)")
     print(json.dumps(result))

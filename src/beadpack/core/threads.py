@@ -1,40 +1,55 @@
-"""Thread defaults of the numba kernels, set before any parallel kernel starts (issue #17).
+"""Thread defaults of the numba kernels, set before any parallel kernel starts, and their fallback on a busy
+machine (issue #17).
 
-numba's OpenMP layer (libgomp) spins its idle threads by default. On a machine where another
-process wants the same cores, a spinning thread holds a core its partner needs at the next barrier,
-and the MD step, with two parallel regions per step, slowed down 19–28× beside one CPU-bound process
-(n = 4000, 2 threads, 2 cores, 5 paired rounds). A passive wait policy puts idle threads to sleep: the
-same run slowed down 1.3–1.6×, less than LAMMPS ``mpirun -np 2`` (2.8–4.3×). On a quiet machine the step
-was 3–14 % slower than with spinning threads (median 0.165 against 0.155 µs per particle-step), within
-this machine's drift (``benchmarks/bench_threads.py``; the README's performance table).
+Each MD step has two parallel regions, so an idle thread waits twice per step for its partner. How it
+waits is the trade-off:
 
-The policy is set in ``os.environ``, so OpenMP programs that the same process starts inherit it.
+- libgomp's default spins for 300 000 rounds before sleeping. On a quiet machine that costs nothing, but
+  beside one CPU-bound process a spinning thread holds the core its partner needs, and the 2-thread step
+  (n = 4000, 2 cores) slowed down 19–28×.
+- ``OMP_WAIT_POLICY=PASSIVE`` puts idle threads to sleep at once. Beside a busy process the step then
+  slowed only 1.0–1.4×, but every parallel region pays a wake-up, about 60 µs here, and the quiet 2-thread
+  step was 23–25 % slower than with spinning (``benchmarks/bench_threads.py``, 2026-12-25).
+- beadpack therefore sets a short spin, :data:`GOMP_SPINCOUNT_DEFAULT` rounds (about 0.1 ms), which
+  bridges the gap between two regions of a step, and leaves the wait policy unset. A simulation with
+  several chunks watches the CPU time of other processes (:func:`other_cpu_load`) and runs its chunks on
+  one thread while the others hold a core (:func:`threads_for`). Its chunks, and so its round-off, stay
+  the same: the trajectory is bit for bit that of the quiet machine.
 
-A sleeping thread costs a wake-up at every parallel region (about 60 µs per region on this machine), which a
-small packing cannot repay: below :data:`beadpack.engine.dynamics.SERIAL_BELOW` grains a simulation runs on
-one thread (n = 200: 36–39 µs per step, against 163–191 µs on 2 threads).
+The defaults are set in ``os.environ``, so OpenMP programs that the same process starts inherit them.
+libgomp reads them once, when it is loaded, so :func:`set_thread_defaults` runs when ``beadpack`` is
+imported. A wait policy or a spin count that the user set is kept, and ``BEADPACK_ADAPTIVE_THREADS=0``
+turns the fallback off.
 
-libgomp reads ``OMP_WAIT_POLICY`` once, when it is loaded, so :func:`set_thread_defaults` runs when
-``beadpack`` is imported. A value the user set is kept.
+A sleeping thread costs a wake-up at every parallel region, which a small packing cannot repay: below
+:data:`beadpack.engine.dynamics.SERIAL_BELOW` grains a simulation runs on one thread (n = 200: 36–39 µs per
+step, against 163–191 µs on 2 threads with the passive policy).
 """
 
 from __future__ import annotations
 
+import logging
 import os
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-#: the OpenMP wait policy beadpack sets unless the environment already names one
-OMP_WAIT_POLICY_DEFAULT = "PASSIVE"
+#: libgomp's spin count before an idle thread sleeps, set unless the environment names a policy or a count
+GOMP_SPINCOUNT_DEFAULT = "10000"
+#: the shortest window over which the CPU time of other processes is measured (s)
+SAMPLE_SECONDS = 0.25
+#: the environment variable that turns the busy-machine fallback off when it is "0"
+ADAPTIVE_ENV = "BEADPACK_ADAPTIVE_THREADS"
 
 
 def set_thread_defaults(environ: dict | None = None) -> dict:
-    """Set ``OMP_WAIT_POLICY`` to :data:`OMP_WAIT_POLICY_DEFAULT` unless it is set; returns what was set."""
+    """Set ``GOMP_SPINCOUNT`` to :data:`GOMP_SPINCOUNT_DEFAULT` unless ``OMP_WAIT_POLICY`` or
+    ``GOMP_SPINCOUNT`` is set; returns what was set."""
     env = os.environ if environ is None else environ
     done = {}
-    if not env.get("OMP_WAIT_POLICY"):
-        env["OMP_WAIT_POLICY"] = OMP_WAIT_POLICY_DEFAULT
-        done["OMP_WAIT_POLICY"] = OMP_WAIT_POLICY_DEFAULT
+    if not env.get("OMP_WAIT_POLICY") and not env.get("GOMP_SPINCOUNT"):
+        env["GOMP_SPINCOUNT"] = GOMP_SPINCOUNT_DEFAULT
+        done["GOMP_SPINCOUNT"] = GOMP_SPINCOUNT_DEFAULT
     return done
 
 
@@ -63,3 +78,92 @@ def at_most_threads(k: int) -> Iterator[None]:
             import numba
 
             numba.set_num_threads(outer)
+
+
+# ---------------------------------------------------------------------------
+# the busy-machine fallback
+# ---------------------------------------------------------------------------
+
+
+def parse_proc_stat(text: str) -> float:
+    """Busy CPU time of the whole machine in clock ticks, from the ``cpu`` line of ``/proc/stat``.
+
+    Busy is user + nice + system + irq + softirq: idle and I/O wait are not, and neither is steal (the
+    hypervisor's) nor guest, which user already includes.
+    """
+    for line in text.splitlines():
+        if line.startswith("cpu "):
+            f = [float(x) for x in line.split()[1:]]
+            f += [0.0] * (7 - len(f))
+            return f[0] + f[1] + f[2] + f[5] + f[6]
+    raise ValueError("/proc/stat has no 'cpu' line")
+
+
+def threads_for(nchunk: int, others: float, ncpu: int) -> int:
+    """Threads for ``nchunk`` chunks when other processes use ``others`` cores of ``ncpu``.
+
+    As many as the free cores, rounded to the nearest, and at least one: a thread whose core another process
+    holds stalls its partners at every barrier.
+    """
+    free = ncpu - max(others, 0.0)
+    return max(1, min(int(nchunk), int(free + 0.5)))
+
+
+class _OtherLoad:
+    """The CPU time of other processes, in cores, over the last window of at least :data:`SAMPLE_SECONDS`."""
+
+    def __init__(self) -> None:
+        self._last: tuple[float, float, float] | None = None
+        self._others = 0.0
+        try:
+            self._tick = float(os.sysconf("SC_CLK_TCK"))
+        except (AttributeError, ValueError, OSError):
+            self._tick = 100.0
+
+    def _snapshot(self) -> tuple[float, float, float] | None:
+        try:
+            with open("/proc/stat") as f:
+                busy = parse_proc_stat(f.read()) / self._tick
+        except (OSError, ValueError):
+            return None
+        t = os.times()
+        return time.perf_counter(), busy, t.user + t.system
+
+    def __call__(self) -> float:
+        now = time.perf_counter()
+        if self._last is not None and now - self._last[0] < SAMPLE_SECONDS:
+            return self._others
+        snap = self._snapshot()
+        if snap is None:
+            return 0.0
+        wall = snap[0] - self._last[0] if self._last is not None else 0.0
+        if wall > 0.0:
+            self._others = max(0.0, ((snap[1] - self._last[1]) - (snap[2] - self._last[2])) / wall)
+        self._last = snap
+        return self._others
+
+
+#: the process's one monitor (:func:`other_cpu_load`)
+_OTHER_LOAD = _OtherLoad()
+_WARNED = [False]
+
+
+def other_cpu_load() -> float:
+    """Cores that other processes used over the last window (Linux ``/proc/stat``; 0 where unavailable)."""
+    return _OTHER_LOAD()
+
+
+def adaptive_threads(nchunk: int) -> int:
+    """Threads a simulation of ``nchunk`` chunks should run on now (:func:`threads_for`); ``nchunk`` when the
+    fallback is off (:data:`ADAPTIVE_ENV`) or cannot measure.  Logs a warning the first time it falls back."""
+    if nchunk <= 1 or os.environ.get(ADAPTIVE_ENV, "1") == "0":
+        return nchunk
+    ncpu = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    others = other_cpu_load()
+    k = threads_for(nchunk, others, ncpu)
+    if k < nchunk and not _WARNED[0]:
+        _WARNED[0] = True
+        logging.getLogger("beadpack").warning(
+            "other processes use %.1f of %d CPUs: the MD kernels run on %d thread(s) of %d while they do "
+            "(same chunks, same results; %s=0 turns this off)", others, ncpu, k, nchunk, ADAPTIVE_ENV)  # fmt: skip
+    return k

@@ -47,7 +47,7 @@ import numba as nb
 import numpy as np
 
 from beadpack.core.errors import NumericalBlowUp, ParameterError
-from beadpack.core.threads import at_most_threads
+from beadpack.core.threads import adaptive_threads, at_most_threads
 from beadpack.core.validate import check_int, check_range
 from beadpack.engine.cell import CellControl
 from beadpack.engine.equilibrium import EquilibriumCriteria, EquilibriumReport, equilibrium_report
@@ -377,11 +377,14 @@ class RunReport:
         return d
 
 
-#: grains below which a :class:`Simulation` runs on one thread whatever numba's thread count. With the
-#: passive OpenMP wait policy (:mod:`beadpack.core.threads`) every parallel region wakes a sleeping thread,
-#: about 60 µs per region here: on 2 cores, quiet (2026-12-24), n = 200 ran at 43 µs per step on 1 thread and
+#: grains below which a :class:`Simulation` runs on one thread whatever numba's thread count (its chunk
+#: count, so its round-off, is part of a reproducible run and stays as it was chosen). With the passive
+#: OpenMP wait policy (the default until 2026-12-25, :mod:`beadpack.core.threads`) every parallel region
+#: woke a sleeping thread, about 60 µs per region here: on 2 cores, quiet (2026-12-24), n = 200 ran at 43 µs per step on 1 thread and
 #: 163–184 µs on 2; n = 4000 at 656–719 µs on 1 and 636–653 µs on 2 (`benchmarks/bench_small_threads.py`).
 SERIAL_BELOW = 2000
+#: steps between two choices of the thread count of a multi-chunk simulation (core/threads.py)
+ADAPT_EVERY = 100
 
 
 class Simulation:
@@ -612,18 +615,30 @@ class Simulation:
 
     # ------------------------------------------------------------------ run
     def _advance(self, nsteps: int) -> int:
-        """Advance up to ``nsteps``; stops early when the list must be rebuilt."""
+        """Advance up to ``nsteps``; stops early when the list must be rebuilt.
+
+        A multi-chunk simulation returns to Python every :data:`ADAPT_EVERY` steps to choose its thread
+        count (:func:`beadpack.core.threads.adaptive_threads`); the steps are the same either way.
+        """
         p = self.p
         c = self.control
         cell = CellState(p.L, p.L_dot, self._modes, c.stress, c.strain_rate, self._cell_mass, self._omega_c,
                          float(c.cell_damping), self._rate_cap)  # fmt: skip
         step = StepParams(float(p.dt), self.cundall, self._rmax)
         law = contact_params(p.material, p.law)
-        with at_most_threads(self.nchunk):  # a one-chunk simulation wakes no idle thread
-            done, p.time = advance_steps(int(nsteps), self._grains(), self._pairs(), cell, self._buf, law, step,
-                                         float(p.time))  # fmt: skip
-        p.step += int(done)
-        return int(done)
+        grains, pairs = self._grains(), self._pairs()
+        every = nsteps if self.nchunk == 1 else ADAPT_EVERY
+        done = 0
+        while done < nsteps:
+            k = min(nsteps - done, every)
+            # a one-chunk simulation wakes no idle thread; on a busy machine the chunks share fewer threads
+            with at_most_threads(adaptive_threads(self.nchunk)):
+                d, p.time = advance_steps(int(k), grains, pairs, cell, self._buf, law, step, float(p.time))
+            done += int(d)
+            if d < k:
+                break
+        p.step += done
+        return done
 
     def _check_blowup(self) -> None:
         p = self.p
