@@ -4,8 +4,8 @@ For each configuration of numba's threading (layer, OpenMP wait policy) and for 
 ``mpirun -np 2``, it times the same steps of the same dense n = 4000 state (the cache of
 ``bench_engine.py``), once on a quiet machine and once while one other CPU-bound process runs (a
 Python busy loop, started and killed by this script). Rounds are interleaved: each round times
-every configuration quiet, then every configuration loaded. The figure is the loaded/quiet ratio
-of each configuration (the median over rounds), and beadpack's ratio over LAMMPS's.
+every configuration quiet, then every configuration loaded, in an order rotated from round to round.
+The figure is the loaded/quiet ratio of each configuration (the median over rounds), and beadpack's ratio over LAMMPS's.
 
     python benchmarks/bench_threads.py [--steps 1000] [--rounds 3]
 
@@ -103,7 +103,9 @@ def main() -> None:
             for cond in ("quiet", "loaded"):
                 load = busy_process() if cond == "loaded" else None
                 try:
-                    for name, env in configs.items():
+                    # rotated each round, so that no configuration always runs first after a phase change
+                    items = list(configs.items())
+                    for name, env in items[r % len(items) :] + items[: r % len(items)]:
                         d = bench_engine.time_beadpack(state, args.steps, 2, 1, env=env)
                         layers[name] = (
                             f"{d['layer']}, OMP_WAIT_POLICY={d['omp_wait_policy']}, "

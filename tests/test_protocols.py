@@ -40,6 +40,16 @@ def test_half_decade_levels():
     assert half_decade_levels(1e4, 1e8)[:3] == [1e4, 31622.78, 1e5]
 
 
+@pytest.mark.parametrize("measured", [10000.4, 9999.6, 10000.0])
+def test_a_cycle_from_a_states_measured_pressure_returns_to_its_nominal_level(measured):
+    # `beadpack cycle` passes the state's measured pressure; 10 000.4 Pa once dropped the 10 kPa level
+    lv = half_decade_levels(measured, 1e8, down_to=measured)
+    assert lv[0] == lv[-1] == 1e4
+    assert len(lv) == 17
+    # a start clearly between two levels still stops above it
+    assert half_decade_levels(12000.0, 1e8, down_to=12000.0)[-1] == 31622.78
+
+
 @pytest.fixture(scope="module")
 def a_and_d():
     a = prepare("A", 300, P, seed=2)

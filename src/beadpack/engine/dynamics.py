@@ -380,8 +380,9 @@ class RunReport:
 #: grains below which a :class:`Simulation` runs on one thread whatever numba's thread count (its chunk
 #: count, so its round-off, is part of a reproducible run and stays as it was chosen). With the passive
 #: OpenMP wait policy (the default until 2026-12-25, :mod:`beadpack.core.threads`) every parallel region
-#: woke a sleeping thread, about 60 µs per region here: on 2 cores, quiet (2026-12-24), n = 200 ran at 43 µs per step on 1 thread and
-#: 163–184 µs on 2; n = 4000 at 656–719 µs on 1 and 636–653 µs on 2 (`benchmarks/bench_small_threads.py`).
+#: woke a sleeping thread, about 60 µs per region here: on 2 cores, quiet (2026-12-24), n = 200 ran at
+#: 43 µs per step on 1 thread and 163–184 µs on 2; n = 4000 at 656–719 µs on 1 and 636–653 µs on 2
+#: (`benchmarks/bench_small_threads.py`).
 SERIAL_BELOW = 2000
 #: steps between two choices of the thread count of a multi-chunk simulation (core/threads.py)
 ADAPT_EVERY = 100

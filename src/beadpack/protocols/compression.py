@@ -21,9 +21,17 @@ from beadpack.protocols.stages import (
     equilibrate,
 )
 
+#: relative slack of ``down_to`` in :func:`half_decade_levels`: a state's measured pressure is its nominal one
+#: within the stress criterion (1e-4), and a level within this of ``down_to`` is the start of the cycle
+DOWN_TO_RTOL = 1e-3
+
 
 def half_decade_levels(p_min: float = 1e3, p_max: float = 100e6, *, down_to: float | None = None) -> list[float]:
-    """Half-decade pressure levels p_min … p_max, and back down to ``down_to`` (paper II)."""
+    """Half-decade pressure levels p_min … p_max, and back down to ``down_to`` (paper II).
+
+    ``down_to`` may be a state's measured pressure: the levels go down to the last one not below it by more
+    than :data:`DOWN_TO_RTOL`, so a cycle from 10 kPa measured as 10 000.4 Pa returns to 10 kPa.
+    """
     check_range("p_min", p_min, 0.0, math.inf, low_open=True)
     check_range("p_max", p_max, p_min, math.inf)
     k0 = round(2 * math.log10(p_min))
@@ -33,7 +41,7 @@ def half_decade_levels(p_min: float = 1e3, p_max: float = 100e6, *, down_to: flo
     if down_to is None:
         return up
     check_range("down_to", down_to, 0.0, p_max, low_open=True)
-    down = [x for x in reversed(up[:-1]) if x >= down_to * (1 - 1e-9)]
+    down = [x for x in reversed(up[:-1]) if x >= down_to * (1 - DOWN_TO_RTOL)]
     return up + down
 
 
