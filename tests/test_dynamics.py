@@ -241,3 +241,18 @@ def test_a_small_packing_runs_on_one_thread_whatever_numba_s_count():
             nb.set_num_threads(outer)
         runs.append(p)
     assert np.array_equal(runs[0].pos, runs[1].pos) and np.array_equal(runs[0].tangential, runs[1].tangential)
+
+
+def test_an_equilibrium_check_from_the_refresh_contacts_is_the_check_from_scratch():
+    from beadpack.engine.equilibrium import equilibrium_report
+
+    p = load_packing(Path(__file__).resolve().parent / "golden" / "state_A.h5")
+    p.vel[:] += 1e-4  # a state out of equilibrium, so that every criterion has a value to compare
+    ctl = CellControl.isotropic(p.pressure())
+    c = p.contacts(include_zero_force=True)
+    assert equilibrium_report(p, ctl, contacts=c) == equilibrium_report(p, ctl)
+    # relax measures at a refresh step with the refresh's contacts: its last report is the fresh one
+    sim = Simulation(p, ctl)
+    r = sim.relax(300, equilibrium_every=100)
+    assert p.step % sim.refresh_every == 0 and sim._refreshed[0] == p.step
+    assert r.equilibrium == equilibrium_report(p, ctl, sim.criteria)

@@ -7,7 +7,6 @@ import os
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
@@ -127,10 +126,9 @@ def test_a_busy_process_beside_this_one_is_measured_as_about_one_core():
     assert monitor() == 0.0  # the first call is the baseline
     busy = subprocess.Popen([sys.executable, "-c", "import time\nt = time.time()\nwhile time.time() < t + 3:\n pass"])
     try:
-        # this process works too, and its CPU time is not counted as another's
-        t0 = time.perf_counter()
-        while time.perf_counter() - t0 < 1.0:
-            np.sqrt(np.arange(1000.0)).sum()
+        # this process sleeps, so that the busy one has a core even on a one-core machine (that our own CPU
+        # time is not counted is the synthetic test above)
+        time.sleep(1.0)
         others = monitor()
     finally:
         busy.kill()

@@ -470,6 +470,7 @@ class Simulation:
             grain_bounds=chunk_bounds(n, self.nchunk),
         )
         self.rebuilds = 0
+        self._refreshed: tuple[int, object] = (-1, None)
         # restrict forces to a given contact set (i, j): no new contact can form
         if only_contacts is not None:
             ci, cj = (np.asarray(x, dtype=np.int64) for x in only_contacts)
@@ -692,8 +693,10 @@ class Simulation:
                          rebuilds=self.rebuilds - r0)  # fmt: skip
 
     def _refresh(self) -> None:
-        # one contact list for both updates: building it is the serial cost of this call
+        # one contact list for both updates: building it is the serial cost of this call; kept for an
+        # equilibrium check at the same step (:meth:`relax`)
         c = self.p.contacts(include_zero_force=True)
+        self._refreshed = (self.p.step, c)
         if self.fixed_dt is None:
             self.p.dt = self.time_step(c)
         self._update_cell_params(c)
@@ -725,7 +728,11 @@ class Simulation:
             r = self.run(n)
             steps += n
             imax = max(imax, r.inertia_max)
-            rep = self.last_equilibrium = self.equilibrium()
+            # the refresh that ended the run measured this very state's contacts: reuse them
+            step, c = self._refreshed
+            rep = self.last_equilibrium = equilibrium_report(
+                self.p, self.control, self.criteria, contacts=c if step == self.p.step else None
+            )
             if callback is not None:
                 callback(self)
             if steps >= min_steps and rep.ok:

@@ -21,7 +21,7 @@ from beadpack.core.validate import check_range
 from beadpack.engine.cell import STRESS, CellControl
 from beadpack.engine.geometry import net_force_torque
 from beadpack.engine.network import rattlers
-from beadpack.engine.state import Packing
+from beadpack.engine.state import Contacts, Packing
 
 
 @dataclass(frozen=True)
@@ -86,28 +86,40 @@ class EquilibriumReport:
         return ("equilibrated: " if self.ok else "not equilibrated: ") + ", ".join(parts)
 
 
-def net_forces(p: Packing) -> tuple[np.ndarray, np.ndarray]:
+def net_forces(p: Packing, contacts: Contacts | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Net contact force and torque on each grain from the elastic contact forces
-    (:func:`beadpack.engine.geometry.net_force_torque` of every overlapping pair)."""
-    return net_force_torque(p.contacts(include_zero_force=True), p.n)
+    (:func:`beadpack.engine.geometry.net_force_torque` of every overlapping pair; ``contacts``: this state's
+    ``p.contacts(include_zero_force=True)`` when the caller has it already)."""
+    c = p.contacts(include_zero_force=True) if contacts is None else contacts
+    return net_force_torque(c, p.n)
 
 
 def equilibrium_report(
-    p: Packing, control: CellControl | None = None, criteria: EquilibriumCriteria | None = None
+    p: Packing,
+    control: CellControl | None = None,
+    criteria: EquilibriumCriteria | None = None,
+    *,
+    contacts: Contacts | None = None,
 ) -> EquilibriumReport:
-    """Measure the four criteria on a state (rattlers excluded)."""
+    """Measure the four criteria on a state (rattlers excluded).
+
+    ``contacts``: this state's ``p.contacts(include_zero_force=True)`` when the caller has it already (the
+    time loop's refresh at the same step); the report is the same bit for bit, from one contact list
+    instead of three.
+    """
     criteria = criteria or EquilibriumCriteria()
-    c = p.contacts()
+    c_all = p.contacts(include_zero_force=True) if contacts is None else contacts
+    c = c_all.subset(c_all.N > 0.0)  # what p.contacts() returns
     ratt = rattlers(c, p.n, frictional=p.law.mu > 0)
     keep = ~ratt
-    sig = p.stress()
+    sig = p.stress(contacts=c)
     pr_now = float(np.trace(sig) / 3.0)
     if control is not None and control.reference_pressure > 0:
         pr = control.reference_pressure
     else:
         pr = max(pr_now, 1e-300)
     a = p.diameter
-    f, t = net_forces(p)
+    f, t = net_forces(p, c_all)
     fmax = float(np.linalg.norm(f[keep], axis=1).max()) if keep.any() else 0.0
     tmax = float(np.linalg.norm(t[keep], axis=1).max()) if keep.any() else 0.0
     serr = 0.0
