@@ -98,15 +98,19 @@ def test_the_fallback_warns_once(monkeypatch, caplog):
     assert len(lines) == 1 and "BEADPACK_ADAPTIVE_THREADS=0" in lines[0]
 
 
-def test_the_load_of_others_is_the_machines_busy_time_less_ours_over_the_window(monkeypatch):
+def test_the_load_of_others_is_the_machines_busy_time_less_ours_sustained_over_two_windows(monkeypatch):
     monitor = threads._OtherLoad()
-    # (wall s, machine busy s, our CPU s): over 0.5 s the machine was busy 1.5 s, of which 1.0 s ours
-    snaps = iter([(10.0, 100.0, 5.0), (10.5, 101.5, 6.0), (11.0, 102.5, 7.0)])
+    # (wall s, machine busy s, our CPU s) every 0.5 s; the windows' loads of others: 1.0, 1.0, 0.0, 0.7, 1.0
+    snaps = iter([(10.0, 100.0, 5.0), (10.5, 101.5, 6.0), (11.0, 103.0, 7.0), (11.5, 104.0, 8.0),
+                  (12.0, 105.35, 9.0), (12.5, 106.85, 10.0)])  # fmt: skip
     monkeypatch.setattr(monitor, "_snapshot", lambda: next(snaps))
     monkeypatch.setattr(threads.time, "perf_counter", lambda: 1e9)  # every call is past the window
-    assert monitor() == 0.0
+    assert monitor() == 0.0  # the baseline
+    assert monitor() == 0.0  # one busy window is not yet a busy process
     assert monitor() == pytest.approx(1.0, rel=1e-12)
     assert monitor() == 0.0  # busy 1.0 s, all of it ours
+    assert monitor() == 0.0  # a burst after a quiet window
+    assert monitor() == pytest.approx(0.7, rel=1e-12)
 
 
 def test_the_load_is_not_resampled_inside_the_window(monkeypatch):
@@ -128,8 +132,10 @@ def test_a_busy_process_beside_this_one_is_measured_as_about_one_core():
     try:
         # this process sleeps, so that the busy one has a core even on a one-core machine (that our own CPU
         # time is not counted is the synthetic test above)
-        time.sleep(1.0)
-        others = monitor()
+        time.sleep(0.6)
+        monitor()
+        time.sleep(0.6)
+        others = monitor()  # the smaller of two windows of 0.6 s
     finally:
         busy.kill()
         busy.wait()

@@ -13,8 +13,8 @@ waits is the trade-off:
 - beadpack therefore sets a short spin, :data:`GOMP_SPINCOUNT_DEFAULT` rounds (about 0.1 ms), which
   bridges the gap between two regions of a step, and leaves the wait policy unset. A simulation with
   several chunks watches the CPU time of other processes (:func:`other_cpu_load`) and runs its chunks on
-  one thread while the others hold a core (:func:`threads_for`). Its chunks, and so its round-off, stay
-  the same: the trajectory is bit for bit that of the quiet machine.
+  one thread while the others hold a core in two windows in a row (:func:`threads_for`). Its chunks, and
+  so its round-off, stay the same: the trajectory is bit for bit that of the quiet machine.
 
 The defaults are set in ``os.environ``, so OpenMP programs that the same process starts inherit them.
 libgomp reads them once, when it is loaded, so :func:`set_thread_defaults` runs when ``beadpack`` is
@@ -110,11 +110,13 @@ def threads_for(nchunk: int, others: float, ncpu: int) -> int:
 
 
 class _OtherLoad:
-    """The CPU time of other processes, in cores, over the last window of at least :data:`SAMPLE_SECONDS`."""
+    """The CPU time of other processes, in cores, sustained over the last two windows of at least
+    :data:`SAMPLE_SECONDS` each (the smaller of the two): a burst of kernel work in one window (seen: 0.7 of a
+    core, on a quiet machine after a run that wrote many files) is not a busy process."""
 
     def __init__(self) -> None:
         self._last: tuple[float, float, float] | None = None
-        self._others = 0.0
+        self._windows = [0.0, 0.0]
         try:
             self._tick = float(os.sysconf("SC_CLK_TCK"))
         except (AttributeError, ValueError, OSError):
@@ -132,15 +134,16 @@ class _OtherLoad:
     def __call__(self) -> float:
         now = time.perf_counter()
         if self._last is not None and now - self._last[0] < SAMPLE_SECONDS:
-            return self._others
+            return min(self._windows)
         snap = self._snapshot()
         if snap is None:
             return 0.0
         wall = snap[0] - self._last[0] if self._last is not None else 0.0
         if wall > 0.0:
-            self._others = max(0.0, ((snap[1] - self._last[1]) - (snap[2] - self._last[2])) / wall)
+            others = max(0.0, ((snap[1] - self._last[1]) - (snap[2] - self._last[2])) / wall)
+            self._windows = [self._windows[1], others]
         self._last = snap
-        return self._others
+        return min(self._windows)
 
 
 #: the process's one monitor (:func:`other_cpu_load`)
@@ -149,7 +152,8 @@ _WARNED = [False]
 
 
 def other_cpu_load() -> float:
-    """Cores that other processes used over the last window (Linux ``/proc/stat``; 0 where unavailable)."""
+    """Cores that other processes used over each of the last two windows (the smaller; Linux ``/proc/stat``;
+    0 where unavailable)."""
     return _OTHER_LOAD()
 
 
