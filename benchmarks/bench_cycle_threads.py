@@ -13,14 +13,16 @@ from __future__ import annotations
 
 import argparse
 import csv
-import os
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 import h5py
 import numpy as np
+
+import bench_engine  # noqa: E402
 
 CONFIGS = {
     "default (short spin, adaptive)": {},
@@ -52,8 +54,7 @@ def main() -> None:
     rows, walls = {}, {}
     for k, (name, extra) in enumerate(CONFIGS.items()):
         out = args.output / f"cycle_{k}"
-        env = {v: x for v, x in os.environ.items() if v not in ("GOMP_SPINCOUNT", "OMP_WAIT_POLICY")}
-        env.update(extra, OMP_NUM_THREADS="2", NUMBA_NUM_THREADS="2")
+        env = bench_engine.thread_env(extra)
         t0 = time.perf_counter()
         subprocess.run([str(beadpack), "cycle", str(args.state), "-o", str(out), "-q"], env=env, check=True)
         walls[name] = time.perf_counter() - t0

@@ -51,6 +51,14 @@ def build_state(n: int, path: Path) -> None:
     save_packing(p, path, extra={"benchmark": "bench_engine", "n": n})
 
 
+def thread_env(extra: dict | None = None, threads: int = 2) -> dict:
+    """This environment with ``threads`` numba/OpenMP threads and ``extra``, without the wait policy or spin
+    count that this process's beadpack import may have set (libgomp lets a spin count override a policy)."""
+    env = {k: v for k, v in os.environ.items() if k not in ("GOMP_SPINCOUNT", "OMP_WAIT_POLICY")}
+    env.update(extra or {}, OMP_NUM_THREADS=str(threads), NUMBA_NUM_THREADS=str(threads))
+    return env
+
+
 def time_beadpack(state: Path, steps: int, threads: int, repeats: int, env: dict | None = None) -> dict:
     """Run the timing in a subprocess so the thread count is set before numba starts.
 

@@ -12,11 +12,13 @@ Run it on a machine with nothing else running: the script provides the load itse
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
 import subprocess
 import sys
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import bench_engine  # noqa: E402
 
 CONFIGS = {"default (short spin)": {}, "OMP_WAIT_POLICY=PASSIVE": {"OMP_WAIT_POLICY": "PASSIVE"}}
 
@@ -49,8 +51,7 @@ def main() -> None:
                 busy = subprocess.Popen([sys.executable, "-c", "while True:\n    pass"], start_new_session=True)
             try:
                 for name, extra in CONFIGS.items():
-                    env = {k: v for k, v in os.environ.items() if k not in ("GOMP_SPINCOUNT", "OMP_WAIT_POLICY")}
-                    env.update(extra, OMP_NUM_THREADS="2", NUMBA_NUM_THREADS="2")
+                    env = bench_engine.thread_env(extra)
                     out = subprocess.run([sys.executable, "-c", CODE, str(args.state)], env=env, capture_output=True,
                                          text=True, check=True)  # fmt: skip
                     times[(name, cond)].append(float(out.stdout.strip().splitlines()[-1]))

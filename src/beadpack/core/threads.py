@@ -157,12 +157,17 @@ def other_cpu_load() -> float:
     return _OTHER_LOAD()
 
 
+def usable_cpus() -> int:
+    """The cores this process may run on (its affinity where the platform has one)."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
 def adaptive_threads(nchunk: int) -> int:
     """Threads a simulation of ``nchunk`` chunks should run on now (:func:`threads_for`); ``nchunk`` when the
     fallback is off (:data:`ADAPTIVE_ENV`) or cannot measure.  Logs a warning the first time it falls back."""
     if nchunk <= 1 or os.environ.get(ADAPTIVE_ENV, "1") == "0":
         return nchunk
-    ncpu = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    ncpu = usable_cpus()
     others = other_cpu_load()
     k = threads_for(nchunk, others, ncpu)
     if k < nchunk and not _WARNED[0]:

@@ -701,8 +701,9 @@ class Simulation:
             self.p.dt = self.time_step(c)
         self._update_cell_params(c)
 
-    def equilibrium(self) -> EquilibriumReport:
-        return equilibrium_report(self.p, self.control, self.criteria)
+    def equilibrium(self, contacts=None) -> EquilibriumReport:
+        """The criteria now (:func:`equilibrium_report`; ``contacts``: this state's full contact list if at hand)."""
+        return equilibrium_report(self.p, self.control, self.criteria, contacts=contacts)
 
     def relax(
         self,
@@ -730,9 +731,7 @@ class Simulation:
             imax = max(imax, r.inertia_max)
             # the refresh that ended the run measured this very state's contacts: reuse them
             step, c = self._refreshed
-            rep = self.last_equilibrium = equilibrium_report(
-                self.p, self.control, self.criteria, contacts=c if step == self.p.step else None
-            )
+            rep = self.last_equilibrium = self.equilibrium(c if step == self.p.step else None)
             if callback is not None:
                 callback(self)
             if steps >= min_steps and rep.ok:

@@ -28,7 +28,7 @@ import sys
 import threading
 
 from beadpack.core.errors import ParameterError
-from beadpack.core.threads import cap_numba_threads
+from beadpack.core.threads import cap_numba_threads, usable_cpus
 from beadpack.core.validate import check_int, check_range
 from beadpack.study.spec import CampaignError
 
@@ -144,7 +144,7 @@ class _DaskExecutor:
 
 def default_workers() -> int:
     """The usable cores of this process (the default pool size)."""
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return usable_cpus()
 
 
 def oversubscription(workers: int) -> str | None:
