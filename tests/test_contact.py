@@ -233,3 +233,26 @@ def test_kernel_twins_equal_the_array_definitions():
     L = 3.7e-3
     for d in rng.uniform(-1.5 * L, 1.5 * L, 2000):
         assert min_image(d, L) == float(minimum_image(np.array([d]), np.array([L]))[0])
+
+
+def test_pair_geometry_kernels_equal_their_numpy_forms_bit_for_bit():
+    """pair_overlaps and take_rows (Packing.contacts's one pass) give exactly minimum_image, norm, the overlap and
+    fancy indexing, for grains inside and outside the cell."""
+    from beadpack.engine.geometry import minimum_image, pair_overlaps, take_rows
+
+    rng = np.random.default_rng(3)
+    n, m = 300, 2000
+    L = np.array([4.1e-3, 3.3e-3, 5.2e-3])
+    pos = rng.uniform(-1.2, 2.2, (n, 3)) * L  # also far outside [0, L): the minimum image of any separation
+    radius = rng.uniform(0.2e-3, 0.9e-3, n)
+    i = rng.integers(0, n, m)
+    j = rng.integers(0, n, m)
+    b, d, h = pair_overlaps(pos, radius, L, i, j)
+    b_ref = minimum_image(pos[j] - pos[i], L)
+    d_ref = np.linalg.norm(b_ref, axis=1)
+    assert np.array_equal(b, b_ref)
+    assert np.array_equal(d, d_ref)
+    assert np.array_equal(h, radius[i] + radius[j] - d_ref)
+    rows = rng.permutation(m)[: m // 3]
+    assert np.array_equal(take_rows(b, rows), b[rows])
+    assert take_rows(b, rows[:0]).shape == (0, 3)

@@ -583,7 +583,7 @@ class Simulation:
         a = p.diameter
         mass = self.control.cell_mass(p.L, self._grain_mass, a)
         cap = self.control.rate_cap(self._grain_mass, a)
-        c = p.contacts() if contacts is None else contacts.subset(contacts.N > 0.0)
+        c = p.contacts() if contacts is None else contacts.loaded()
         if len(c):
             # Longitudinal stiffness of the cell mode, ≈ B + 4G/3 ≈ 2.8 B^e with the
             # effective-medium B^e of the *current* stress and coordination (eq. 23);

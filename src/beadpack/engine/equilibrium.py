@@ -109,7 +109,7 @@ def equilibrium_report(
     """
     criteria = criteria or EquilibriumCriteria()
     c_all = p.contacts(include_zero_force=True) if contacts is None else contacts
-    c = c_all.subset(c_all.N > 0.0)  # what p.contacts() returns
+    c = c_all.loaded()  # what p.contacts() returns
     ratt = rattlers(c, p.n, frictional=p.law.mu > 0)
     keep = ~ratt
     sig = p.stress(contacts=c)

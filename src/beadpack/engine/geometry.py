@@ -32,6 +32,44 @@ def min_image(d, length):
     return d
 
 
+@nb.njit(cache=True)
+def pair_overlaps(pos, radius, L, pair_i, pair_j):
+    """Branch vectors ``b`` (m, 3) from i to the nearest image of j, their lengths ``d`` and the overlaps
+    ``h = R_i + R_j − d`` of the pairs ``(pair_i[k], pair_j[k])``, in one pass.
+
+    The same floating-point operations as ``minimum_image(pos[j] - pos[i], L)``, ``np.linalg.norm(b, axis=1)``
+    and ``radius[i] + radius[j] - d`` (no fastmath, so no reassociation or fused multiply-add): bit for bit
+    their results, without the temporaries (``tests/test_state.py``).
+    """
+    m = pair_i.shape[0]
+    b = np.empty((m, 3))
+    d = np.empty(m)
+    h = np.empty(m)
+    for k in range(m):
+        i = pair_i[k]
+        j = pair_j[k]
+        s = 0.0
+        for a in range(3):
+            x = pos[j, a] - pos[i, a]
+            x = x - L[a] * np.rint(x / L[a])
+            b[k, a] = x
+            s += x * x
+        d[k] = np.sqrt(s)
+        h[k] = radius[i] + radius[j] - d[k]
+    return b, d, h
+
+
+@nb.njit(cache=True)
+def take_rows(a, rows):
+    """``a[rows]`` for a 2-d float array and an index array: the same rows, several times faster than numpy's
+    fancy indexing of narrow rows."""
+    out = np.empty((rows.shape[0], a.shape[1]))
+    for k in range(rows.shape[0]):
+        for c in range(a.shape[1]):
+            out[k, c] = a[rows[k], c]
+    return out
+
+
 def lever_arms(c) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Centre distance d and lever arms ``l_i = R_i d/(R_i+R_j)``, ``l_j = R_j d/(R_i+R_j)`` (eq. 8).
 

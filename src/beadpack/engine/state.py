@@ -21,7 +21,7 @@ import numpy as np
 
 from beadpack.core.material import GLASS, Material
 from beadpack.engine.contact_law import ContactLaw
-from beadpack.engine.geometry import minimum_image
+from beadpack.engine.geometry import minimum_image, pair_overlaps, take_rows
 from beadpack.engine.hertz import hertz_force, hertz_stiffness
 
 
@@ -53,6 +53,12 @@ class Contacts:
 
     def subset(self, mask: np.ndarray) -> Contacts:
         return Contacts(**{k: getattr(self, k)[mask] for k in self.__dataclass_fields__})
+
+    def loaded(self) -> Contacts:
+        """The contacts that carry a normal force (N > 0): this record itself when all of them do (the usual
+        case: N = 0 at h > 0 only where h^{3/2} underflows), else a :meth:`subset`."""
+        carrying = self.N > 0.0
+        return self if carrying.all() else self.subset(carrying)
 
     @property
     def force(self) -> np.ndarray:
@@ -182,25 +188,18 @@ class Packing:
         """
         i = self.pair_i.astype(np.int64)
         j = self.pair_j.astype(np.int64)
-        if i.size:
-            b = self.branch_vectors(i, j)
-            d = np.linalg.norm(b, axis=1)
-            h = self.radius[i] + self.radius[j] - d
-        else:
-            b = np.zeros((0, 3))
-            d = np.zeros(0)
-            h = np.zeros(0)
+        b, d, h = pair_overlaps(self.pos, self.radius, self.L, i, j)
         # in (i, j) order, whatever the order of the pair list (traversal order in the time loop)
         keep = np.flatnonzero(h > 0.0)
         keep = keep[np.argsort(i[keep] * self.n + j[keep], kind="stable")]
-        i, j, b, d, h = i[keep], j[keep], b[keep], d[keep], h[keep]
+        i, j, b, d, h = i[keep], j[keep], take_rows(b, keep), d[keep], h[keep]
         ri, rj = self.radius[i], self.radius[j]
         rstar = ri * rj / (ri + rj)
         et = self.material.E_tilde
         N = hertz_force(h, rstar, et)
         K_N = hertz_stiffness(h, rstar, et)
-        T = self.tangential[keep] if self.tangential.shape[0] else np.zeros((0, 3))
-        nrm = b / d[:, None] if d.size else np.zeros((0, 3))
+        T = take_rows(self.tangential, keep) if self.tangential.shape[0] else np.zeros((0, 3))
+        nrm = b / d[:, None]
         c = Contacts(
             i=i,
             j=j,
@@ -208,15 +207,13 @@ class Packing:
             normal=nrm,
             overlap=h,
             N=N,
-            T=np.array(T, dtype=np.float64).reshape(-1, 3),
+            T=np.asarray(T, dtype=np.float64).reshape(-1, 3),
             K_N=K_N,
             K_T=self.material.alpha_T * K_N,
             r_i=ri,
             r_j=rj,
         )
-        if not include_zero_force:
-            c = c.subset(c.N > 0.0)
-        return c
+        return c if include_zero_force else c.loaded()
 
     # ----------------------------------------------------------------- stress
     def stress(self, kinetic: bool = True, contacts: Contacts | None = None) -> np.ndarray:
