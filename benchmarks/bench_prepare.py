@@ -7,9 +7,11 @@ and saves every state under ``--out``, with B and G of the stiffness matrix.  ``
 each seed with the frictionless gas finished by MD (the default recipe) and by the minimiser
 (``PrepareOptions.gas_finish``), for the validation of issue #17.  ``--compare`` also prepares the same
 seeds with the paper-faithful dynamics (viscous damping only) and prints both
-statistics side by side.
+statistics side by side.  ``--dt-fraction F`` is an experiment, not an option of the recipes: it replaces
+the default time-step fraction of every Simulation (``engine/dynamics.DEFAULT_DT_FRACTION``, 0.04) for the run.
 
     python benchmarks/bench_prepare.py --series A D --n 4000 --samples 3
+    python benchmarks/bench_prepare.py --series A --n 4000 --samples 3 --dt-fraction 0.08
 """
 
 from __future__ import annotations
@@ -48,7 +50,10 @@ def run_one(series, n, seed, pressure, cundall, out, gas_finish="md"):
     tag = ("faithful" if cundall == 0 else "fast") + ("" if gas_finish == "md" else f"-{gas_finish}")
     if out:
         save_packing(p, Path(out) / f"{series}_{n}_{seed}_{tag}.h5")
+    from beadpack.engine.dynamics import Simulation
+
     row = {"series": series, "seed": seed, "mode": tag, "seconds": wall, "steps": steps,
+           "dt_fraction": Simulation.__init__.__kwdefaults__["dt_fraction"],
            "inertia_max": imax,
            "converged": conv, **{k: rec[k] for k in KEYS}, "pressure": rec["pressure"]}  # fmt: skip
     m = moduli(p)
@@ -76,7 +81,15 @@ def main() -> None:
     ap.add_argument("--out", default="results/prepare")
     ap.add_argument("--gas-finish", choices=["md", "minimise", "both"], default="md",
                     help="how a frictionless gas ends (PrepareOptions.gas_finish); both: each seed both ways")
+    ap.add_argument("--dt-fraction", type=float, default=None,
+                    help="an experiment: the default dt_fraction of every Simulation (0.04), in (0, 0.5]")
     args = ap.parse_args()
+    if args.dt_fraction is not None:
+        if not 0.0 < args.dt_fraction <= 0.5:
+            raise SystemExit(f"--dt-fraction = {args.dt_fraction}: must be in (0, 0.5]")
+        from beadpack.engine.dynamics import Simulation
+
+        Simulation.__init__.__kwdefaults__["dt_fraction"] = args.dt_fraction
     Path(args.out).mkdir(parents=True, exist_ok=True)
     from beadpack.protocols.stages import FAST_CUNDALL
 

@@ -180,6 +180,11 @@ class Packing:
         """Vectors r_ij from the centres of grains ``i`` to the nearest images of grains ``j``."""
         return minimum_image(self.pos[j] - self.pos[i], self.L)
 
+    def pair_geometry(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Branch vectors (m, 3), centre distances and overlaps ``R_i + R_j − d`` of every pair of the Verlet list,
+        in list order (:func:`~beadpack.engine.geometry.pair_overlaps`; negative overlaps are gaps)."""
+        return pair_overlaps(self.pos, self.radius, self.L, self.pair_i.astype(np.int64), self.pair_j.astype(np.int64))
+
     def contacts(self, include_zero_force: bool = False) -> Contacts:
         """Current contacts (pairs of the list that overlap).
 
@@ -188,7 +193,7 @@ class Packing:
         """
         i = self.pair_i.astype(np.int64)
         j = self.pair_j.astype(np.int64)
-        b, d, h = pair_overlaps(self.pos, self.radius, self.L, i, j)
+        b, d, h = self.pair_geometry()
         # in (i, j) order, whatever the order of the pair list (traversal order in the time loop)
         keep = np.flatnonzero(h > 0.0)
         keep = keep[np.argsort(i[keep] * self.n + j[keep], kind="stable")]

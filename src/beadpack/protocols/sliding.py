@@ -115,7 +115,7 @@ def unload_sliding(p: Packing, pressure: float, *, fraction: float = UNLOAD_FRAC
     rep = None
     for _ in range(rounds):
         i, j = p.pair_i.astype(np.int64), p.pair_j.astype(np.int64)
-        h = p.radius[i] + p.radius[j] - np.linalg.norm(p.branch_vectors(i, j), axis=1)
+        h = p.pair_geometry()[2]
         rstar = p.radius[i] * p.radius[j] / (p.radius[i] + p.radius[j])
         N = np.where(h > 0, hertz_force(np.maximum(h, 0.0), rstar, p.material.E_tilde), 0.0)
         t = np.linalg.norm(p.tangential, axis=1)
