@@ -2,8 +2,10 @@
 on every grain (eq. 8 conventions).
 
 :func:`minimum_image` works on numpy arrays; :func:`min_image` is its jitted scalar twin, used by every numba
-kernel (pair forces, neighbour lists, the enthalpy minimiser, the list-rebuild check).  This module imports no
-other beadpack module, so that :mod:`beadpack.engine.state` can use it.
+kernel (pair forces, neighbour lists, the enthalpy minimiser, the list-rebuild check).  :func:`pair_overlaps` is the
+jitted form of ``minimum_image`` and the norm over a pair list, with ``minimum_image``'s own formula (any
+separation, not only those of grains inside the cell), for :meth:`beadpack.engine.state.Packing.pair_geometry`.
+This module imports no other beadpack module, so that :mod:`beadpack.engine.state` can use it.
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ def pair_overlaps(pos, radius, L, pair_i, pair_j):
 
     The same floating-point operations as ``minimum_image(pos[j] - pos[i], L)``, ``np.linalg.norm(b, axis=1)``
     and ``radius[i] + radius[j] - d`` (no fastmath, so no reassociation or fused multiply-add): bit for bit
-    their results, without the temporaries (``tests/test_state.py``).
+    their results, without the temporaries (``tests/test_contact.py``).
     """
     m = pair_i.shape[0]
     b = np.empty((m, 3))
