@@ -167,8 +167,7 @@ def minimize_enthalpy(
     t, h = remap_history(old_i, old_j, old_t, old_h, ni, nj, n)
     p.pair_i, p.pair_j, p.tangential, p.h_prev = ni, nj, t, h
     # the stored overlaps are the current ones, so that nothing looks like unloading
-    b = p.branch_vectors(ni.astype(np.int64), nj.astype(np.int64))
-    p.h_prev = np.maximum(p.radius[ni] + p.radius[nj] - np.linalg.norm(b, axis=1), 0.0)
+    p.h_prev = np.maximum(p.pair_geometry()[2], 0.0)
     p.nbr_pos = p.pos.copy()
     p.nbr_L = p.L.copy()
     p.skin = p.skin if p.skin > 0 else skin
