@@ -16,19 +16,15 @@ and exits non-zero if they differ (``--allow-different`` for a change that is me
 from __future__ import annotations
 
 import argparse
-import csv
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import h5py
-import numpy as np
 
 import bench_engine  # noqa: E402
-from bench_cycle_threads import _datasets  # noqa: E402
+from bench_cycle_threads import cycles_identical, print_cycles, run_cycle  # noqa: E402
 
 WARM = (
     "import sys, beadpack as bp; from beadpack.elastic.moduli import moduli; "
@@ -61,40 +57,18 @@ def main() -> None:
         raise SystemExit(f"--output = {str(args.output)!r} exists; give a new folder")
     args.output.mkdir(parents=True)
     load0 = os.getloadavg()[0]
-    beadpack = Path(sys.executable).with_name("beadpack")
     trees = {"before": args.before.resolve(), "after": None}
     order = ["before", "after"] if args.order == "before-first" else ["after", "before"]
     for name in order:  # warm each tree's numba cache outside the timing
         subprocess.run([sys.executable, "-c", WARM, str(args.state)], env=_env(trees[name]), check=True)
     rows, walls = {}, {}
     for name in order:
-        out = args.output / name
-        t0 = time.perf_counter()
-        subprocess.run([str(beadpack), "cycle", str(args.state), "-o", str(out), "-q"], env=_env(trees[name]),
-                       check=True)  # fmt: skip
-        walls[name] = time.perf_counter() - t0
-        with open(out / "results.csv") as f:
-            rows[name] = list(csv.DictReader(f))
+        rows[name], walls[name] = run_cycle(args.state, args.output / name, _env(trees[name]))
     print(f"order: {' then '.join(order)}; 1-min load average at the start: {load0:.2f}")
-    print(f"{'tree':<8} {'levels':>6} {'steps':>8} {'level seconds':>14} {'wall s':>8}")
-    for name in ("before", "after"):
-        r = rows[name]
-        steps = sum(int(x["steps"]) for x in r)
-        secs = sum(float(x["seconds"]) for x in r)
-        print(f"{name:<8} {len(r):>6} {steps:>8} {secs:>14.1f} {walls[name]:>8.1f}")
+    print_cycles({k: rows[k] for k in ("before", "after")}, walls, "tree")
     print(f"ratio (after / before), wall: {walls['after'] / walls['before']:.2f}")
-    ra, rb = rows["before"], rows["after"]
-    same_rows = len(ra) == len(rb) and all(
-        {k: v for k, v in x.items() if k != "seconds"} == {k: v for k, v in y.items() if k != "seconds"}
-        for x, y in zip(ra, rb, strict=True)
-    )
-    last = ra[-1]["state"]
-    with h5py.File(args.output / "before" / last) as fa, h5py.File(args.output / "after" / last) as fb:
-        da, db = _datasets(fa), _datasets(fb)
-    same_state = da.keys() == db.keys() and all(np.array_equal(da[k], db[k]) for k in da)
-    print(f"results rows identical (all but the wall time): {same_rows}; last state {last}: "
-          f"{len(da)} datasets, identical: {same_state}")  # fmt: skip
-    if not (same_rows and same_state) and not args.allow_different:
+    same = cycles_identical(args.output / "before", rows["before"], args.output / "after", rows["after"])
+    if not same and not args.allow_different:
         raise SystemExit(1)
 
 

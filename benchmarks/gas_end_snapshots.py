@@ -2,8 +2,8 @@
 
 Runs the A gas stage (``jammed_gas("A", n, seed)``, the recipe's frictionless compression until the criteria hold
 within a factor 100) and saves the partial gas every ``--every`` steps.  Each snapshot, and the jammed gas, is then
-finished as ``prepare("A")`` finishes the gas (friction on at μ = 0.3, equilibrium with Cundall damping 0.7 at
-I = 1e-4, then the release of sliding contacts), and the finished state's Φ, z*, x₀, B and G are printed.  If a
+finished by ``prepare("A", gas=...)`` (friction on at μ = 0.3, equilibrium with Cundall damping 0.7 at I = 1e-4,
+then the release of sliding contacts), and the finished state's Φ, z*, x₀, B and G are printed.  If a
 snapshot taken well before the end gave the same state, the gas stage could end there.
 
     python benchmarks/gas_end_snapshots.py --n 4000 --seed 1 --every 150000 -o /tmp/gas_end
@@ -17,29 +17,23 @@ import time
 from pathlib import Path
 
 from beadpack.elastic.moduli import moduli
-from beadpack.engine.cell import CellControl
 from beadpack.engine.state import Packing
 from beadpack.io.hdf5 import load_packing, save_packing
-from beadpack.protocols.compression import set_friction
-from beadpack.protocols.series import SERIES, jammed_gas
-from beadpack.protocols.sliding import release_sliding
-from beadpack.protocols.stages import FAST_CUNDALL, QUASISTATIC_INERTIA, equilibrate
+from beadpack.protocols.series import jammed_gas, prepare
 from beadpack.structure.microstructure import analyse
 
 
 def finish_as_a(gas: Packing) -> str:
-    """The rest of ``prepare("A")`` from a (partial) jammed gas; one line on the finished state."""
-    p = gas.copy()
-    p.meta.pop("jammed_gas_partial", None)
-    p.meta.pop("jammed_gas", None)
-    k0, phi_gas = p.step, p.phi
-    pressure, mu = SERIES["A"]["pressure"], SERIES["A"]["final_mu"]
-    set_friction(p, mu)
-    equilibrate(p, CellControl.isotropic(pressure, inertia=QUASISTATIC_INERTIA), name="friction on",
-                cundall=FAST_CUNDALL, max_steps=3_000_000)  # fmt: skip
-    release_sliding(p, pressure, seed=p.seed, inertia=QUASISTATIC_INERTIA)
+    """The rest of ``prepare("A")`` from a (partial) jammed gas, by ``prepare(..., gas=...)`` itself; one line on
+    the finished state."""
+    g = gas.copy()
+    part = g.meta.pop("jammed_gas_partial", None)
+    if part is not None:  # a snapshot: the recipe of the gas it is part of
+        g.meta["jammed_gas"] = {k: v for k, v in part.items() if k != "steps"}
+    rec = g.meta["jammed_gas"]
+    p = prepare("A", rec["n"], rec["pressure"], seed=rec["seed"], gas=g)
     a, m = analyse(p), moduli(p)
-    return (f"gas steps {k0:>8} (gas Φ {phi_gas:.4f}): finish {p.step - k0:>7} steps; Φ {p.phi:.4f}, "
+    return (f"gas steps {g.step:>8} (gas Φ {g.phi:.4f}): finish {p.step - g.step:>7} steps; Φ {p.phi:.4f}, "
             f"z* {a['z_star']:.3f}, x0 {a['x0']:.4f}, B {m.B / 1e6:.2f} MPa, G {m.G / 1e6:.2f} MPa")  # fmt: skip
 
 

@@ -193,7 +193,7 @@ class Packing:
         """
         i = self.pair_i.astype(np.int64)
         j = self.pair_j.astype(np.int64)
-        b, d, h = self.pair_geometry()
+        b, d, h = pair_overlaps(self.pos, self.radius, self.L, i, j)  # pair_geometry, with the indices at hand
         # in (i, j) order, whatever the order of the pair list (traversal order in the time loop)
         keep = np.flatnonzero(h > 0.0)
         keep = keep[np.argsort(i[keep] * self.n + j[keep], kind="stable")]
