@@ -256,3 +256,20 @@ def test_pair_geometry_kernels_equal_their_numpy_forms_bit_for_bit():
     rows = rng.permutation(m)[: m // 3]
     assert np.array_equal(take_rows(b, rows), b[rows])
     assert take_rows(b, rows[:0]).shape == (0, 3)
+
+
+def test_pair_sums_equals_bincount_bit_for_bit():
+    """The jitted net force sums each grain's pair forces in pair order, as np.bincount does: the same bits, also
+    for a strided view of the forces, forces of very different sizes, repeated pairs and no pairs at all."""
+    from beadpack.engine.geometry import pair_sums
+
+    rng = np.random.default_rng(5)
+    for n, m in [(7, 0), (5, 40), (400, 3000)]:
+        i = rng.integers(0, n, m).astype(np.int32)
+        j = rng.integers(0, n, m)
+        table = rng.standard_normal((m, 7)) * 10.0 ** rng.integers(-9, 9, (m, 1))
+        f = table[:, 2:5]
+        want = np.stack([np.bincount(j, f[:, a], n) - np.bincount(i, f[:, a], n) for a in range(3)], axis=1)
+        got = pair_sums(i, j, f, n)
+        assert got.shape == (n, 3)
+        assert np.array_equal(got, want)

@@ -84,12 +84,24 @@ def lever_arms(c) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return d, c.r_i * d / s, c.r_j * d / s
 
 
+@nb.njit(cache=True)
+def _pair_sums(i, j, f, n):
+    gain = np.zeros((n, 3))
+    loss = np.zeros((n, 3))
+    for k in range(i.shape[0]):
+        for a in range(3):
+            gain[j[k], a] += f[k, a]
+            loss[i[k], a] += f[k, a]
+    return gain - loss
+
+
 def pair_sums(i: np.ndarray, j: np.ndarray, f: np.ndarray, n: int) -> np.ndarray:
-    """Net force (n, 3) on each grain from pair forces ``f`` (k, 3) that i exerts on j (j gets +f, i −f)."""
-    out = np.zeros((n, 3))
-    for a in range(3):
-        out[:, a] = np.bincount(j, f[:, a], n) - np.bincount(i, f[:, a], n)
-    return out
+    """Net force (n, 3) on each grain from pair forces ``f`` (k, 3) that i exerts on j (j gets +f, i −f).
+
+    In one jitted pass, bit for bit ``np.bincount(j, f[:, a], n) − np.bincount(i, f[:, a], n)`` per axis: each
+    sum runs over the pairs in order, as bincount's does (``tests/test_contact.py``).
+    """
+    return _pair_sums(np.asarray(i), np.asarray(j), np.asarray(f, dtype=np.float64), int(n))
 
 
 def net_force_torque(c, n: int) -> tuple[np.ndarray, np.ndarray]:

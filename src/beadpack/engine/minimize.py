@@ -18,24 +18,29 @@ a stress error of ``g a² / (Ω / n)`` on the cell.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import asdict, dataclass
 
 import numba as nb
 import numpy as np
-from scipy.optimize import minimize
+from scipy.optimize import line_search
 
 from beadpack.core.validate import check_int, check_range
-from beadpack.engine.geometry import min_image, minimum_image, pair_sums
+from beadpack.engine.geometry import min_image, pair_sums
 from beadpack.engine.hertz import hertz_force_1
 from beadpack.engine.neighbours import build_pairs, remap_history
 from beadpack.engine.state import Packing
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True)
 def _hertz_pairs(pos, radius, L, pair_i, pair_j, e_tilde, out):
-    """Per-pair Hertz energy, force on j, and diagonal virial; frictionless."""
+    """Per-pair Hertz energy, force on j, and diagonal virial; frictionless.
+
+    Serial: between two evaluations the serial L-BFGS recursion lets the threads sleep, and waking them made a
+    parallel loop cost 0.85 ms an evaluation against 0.19 ms serial (n = 4000, 2 threads, docs/model.md).
+    """
     m = pair_i.shape[0]
-    for k in nb.prange(m):
+    for k in range(m):
         i = pair_i[k]
         j = pair_j[k]
         dx = min_image(pos[j, 0] - pos[i, 0], L[0])
@@ -60,6 +65,55 @@ def _hertz_pairs(pos, radius, L, pair_i, pair_j, e_tilde, out):
         out[k, 6] = s * dz * dz
 
 
+@nb.njit(cache=True)
+def _unpack_positions(x, scale, L, pos):
+    """Grain positions ``(x[:3n] reshaped · scale) mod L`` into ``pos`` (n, 3), in one pass."""
+    n = pos.shape[0]
+    for i in range(n):
+        for a in range(3):
+            pos[i, a] = (x[3 * i + a] * scale[a]) % L[a]
+
+
+@nb.njit(cache=True)
+def _max_drift(pos, L, ref_pos, ref_L):
+    """Largest non-affine displacement ``|minimum_image(pos/L − ref_pos/ref_L, 1) · L|`` since the list build."""
+    n = pos.shape[0]
+    worst = 0.0
+    for i in range(n):
+        s = 0.0
+        for a in range(3):
+            d = pos[i, a] / L[a] - ref_pos[i, a] / ref_L[a]
+            d = (d - np.rint(d)) * L[a]
+            s += d * d
+        if s > worst:
+            worst = s
+    return math.sqrt(worst)
+
+
+@nb.njit(cache=True)
+def _energy_gradient(out, f, scale, vol, pressure, g):
+    """Enthalpy and its gradient (module docstring's variables) from the per-pair table ``out`` of
+    :func:`_hertz_pairs` and the net forces ``f`` (n, 3); ``g`` (3n + 3) is written."""
+    n = f.shape[0]
+    energy = 0.0
+    v0 = 0.0
+    v1 = 0.0
+    v2 = 0.0
+    for k in range(out.shape[0]):
+        energy += out[k, 0]
+        v0 += out[k, 4]
+        v1 += out[k, 5]
+        v2 += out[k, 6]
+    for i in range(n):
+        for a in range(3):
+            g[3 * i + a] = -f[i, a] * scale[a]
+    # dH/d(n ln L_a) = (Ω (P − σ_aa)) / n
+    g[3 * n] = (vol * pressure - v0) / n
+    g[3 * n + 1] = (vol * pressure - v1) / n
+    g[3 * n + 2] = (vol * pressure - v2) / n
+    return energy + pressure * vol
+
+
 class _Enthalpy:
     def __init__(self, p: Packing, pressure: float, skin: float):
         self.p = p
@@ -70,6 +124,7 @@ class _Enthalpy:
         self.et = p.material.E_tilde
         self.evals = 0
         self.L_ref = p.L.copy()
+        self.pos = np.empty((p.n, 3))
         self._build(p.pos, p.L)
 
     def _build(self, pos, L):
@@ -79,31 +134,154 @@ class _Enthalpy:
         self.out = np.zeros((self.pi.shape[0], 7))
 
     def unpack(self, x):
-        n = self.n
-        L = np.exp(x[3 * n :] / n)
+        L = np.exp(x[3 * self.n :] / self.n)
         # reduced coordinates: the grains follow the cell affinely
-        pos = (x[: 3 * n].reshape(n, 3) * (self.a * L / self.L_ref)) % L
+        pos = np.empty((self.n, 3))
+        _unpack_positions(x, self.a * L / self.L_ref, L, pos)
         return pos, L
 
     def __call__(self, x):
         self.evals += 1
-        pos, L = self.unpack(x)
+        n = self.n
+        L = np.exp(x[3 * n :] / n)
+        scale = self.a * L / self.L_ref
+        pos = self.pos
+        _unpack_positions(x, scale, L, pos)
         # rebuild when a grain may have crossed the skin (non-affine motion + strain)
-        ds = minimum_image(pos / L - self.ref_pos / self.ref_L, 1.0)
-        dmax = float(np.sqrt(((ds * L) ** 2).sum(axis=1).max()))
+        dmax = _max_drift(pos, L, self.ref_pos, self.ref_L)
         strain = float(np.abs(L / self.ref_L - 1).max())
         if 2 * dmax + 2 * strain * (self.a + self.skin) > self.skin:
             self._build(pos, L)
         _hertz_pairs(pos, self.p.radius, L, self.pi, self.pj, self.et, self.out)
-        vol = float(np.prod(L))
-        energy = float(self.out[:, 0].sum()) + self.P * vol
-        f = pair_sums(self.pi, self.pj, self.out[:, 1:4], self.n)
-        virial = self.out[:, 4:7].sum(axis=0)
-        g = np.empty(3 * self.n + 3)
-        g[: 3 * self.n] = (-f * (self.a * L / self.L_ref)).ravel()
-        # dH/d(n ln L_a) = (Ω (P − σ_aa)) / n
-        g[3 * self.n :] = (vol * self.P - virial) / self.n
+        f = pair_sums(self.pi, self.pj, self.out[:, 1:4], n)
+        g = np.empty(3 * n + 3)
+        energy = _energy_gradient(self.out, f, scale, float(L[0] * L[1] * L[2]), self.P, g)
         return energy, g
+
+
+@nb.njit(cache=True)
+def _lbfgs_direction(g, S, Y, rho, newest, count, gamma, d):
+    """The L-BFGS search direction ``d = −H g`` by the two-loop recursion (Nocedal & Wright, Alg. 7.4) over the
+    ``count`` newest pairs ``(S[k], Y[k])`` of the ring buffer (``newest`` its last row), ``H₀ = gamma I``.
+
+    Each update of ``d`` also forms the next pair's dot product with it (the same sums in the same order), so
+    that ``d`` is swept once per pair, not twice: the recursion is bound by reading the buffers.
+    """
+    m, N = S.shape
+    alpha = np.zeros(m)
+    for c in range(N):
+        d[c] = -g[c]
+    if count == 0:
+        return
+    k = newest
+    s = 0.0
+    for c in range(N):
+        s += S[k, c] * d[c]
+    for t in range(count):
+        k = (newest - t) % m
+        a = rho[k] * s
+        alpha[k] = a
+        s = 0.0
+        if t + 1 < count:
+            k1 = (newest - t - 1) % m
+            for c in range(N):
+                d[c] -= a * Y[k, c]
+                s += S[k1, c] * d[c]
+        else:
+            k1 = (newest - count + 1) % m  # the oldest pair opens the second loop
+            for c in range(N):
+                d[c] = (d[c] - a * Y[k, c]) * gamma
+                s += Y[k1, c] * d[c]
+    for t in range(count - 1, -1, -1):
+        k = (newest - t) % m
+        w = alpha[k] - rho[k] * s
+        s = 0.0
+        if t > 0:
+            k1 = (newest - t + 1) % m
+            for c in range(N):
+                d[c] += w * S[k, c]
+                s += Y[k1, c] * d[c]
+        else:
+            for c in range(N):
+                d[c] += w * S[k, c]
+
+
+class _Cached:
+    """``fun(x) → (f, g)`` as the separate ``f`` and ``g`` that :func:`scipy.optimize.line_search` calls,
+    each point evaluated once."""
+
+    def __init__(self, fun):
+        self.fun = fun
+        self.x = None
+        self.f = 0.0
+        self.g = None
+
+    def __call__(self, x):
+        if self.x is None or not np.array_equal(x, self.x):
+            self.f, self.g = self.fun(x)
+            self.x = x.copy()
+        return self.f, self.g
+
+
+def _lbfgs(fun, x0: np.ndarray, gtol: float, max_iter: int, max_eval: int, memory: int = 20,
+           first_step: float = 1e-4):  # fmt: skip
+    """Unconstrained L-BFGS until ``max|∇f| ≤ gtol``; returns ``(x, g, iterations, success, message)``.
+
+    The quasi-Newton update of scipy's L-BFGS-B without bounds (the same ``memory`` pairs, ``H₀ = (s·y)/(y·y)``,
+    an update skipped when ``s·y`` is not positive) and :func:`scipy.optimize.line_search` (strong Wolfe) for the
+    step.  The first step, and the first after a restart, goes along −∇f and moves no variable by more than
+    ``first_step`` (in diameters for a grain); the line search lengthens it as far as the Wolfe conditions allow.
+    A failed line search clears the memory and restarts along −∇f.  L-BFGS-B's compact form and Cauchy point
+    cost about 2 ms an iteration at n = 4000, twice the energy evaluation (docs/model.md); the two-loop recursion
+    costs a tenth of it.
+    """
+    cached = _Cached(fun)
+    x = np.array(x0, dtype=float)
+    f, g = cached(x)
+    N = x.shape[0]
+    S = np.zeros((memory, N))
+    Y = np.zeros((memory, N))
+    rho = np.zeros(memory)
+    newest, count, gamma = memory - 1, 0, 1.0
+    d = np.empty(N)
+    restarted = False
+    for it in range(max_iter):
+        if float(np.abs(g).max()) <= gtol:
+            return x, g, it, True, "CONVERGENCE: max |gradient| <= gtol"
+        if fun.evals >= max_eval:
+            return x, g, it, False, "STOP: TOTAL NO. OF F,G EVALUATIONS EXCEEDS LIMIT"
+        if count:
+            _lbfgs_direction(g, S, Y, rho, newest, count, gamma, d)
+        else:
+            # a first step that moves nothing by more than first_step; the line search lengthens it
+            np.multiply(g, -first_step / float(np.abs(g).max()), out=d)
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", "The line search algorithm")  # a failure returns None
+            alpha, _, _, f_new, _, _ = line_search(
+                lambda z: cached(z)[0], lambda z: cached(z)[1], x, d, g, f, c1=1e-4, c2=0.9
+            )  # fmt: skip
+        if alpha is None:
+            if restarted or not count:
+                return x, g, it, False, "ABNORMAL: the line search failed along the steepest descent"
+            count, restarted = 0, True  # forget the curvature pairs, restart along −∇f
+            continue
+        restarted = False
+        x_new = x + alpha * d
+        f_new, g_new = cached(x_new)
+        s = x_new - x
+        y = g_new - g
+        sy = float(s @ y)
+        if sy > 0.0:
+            newest = (newest + 1) % memory
+            S[newest] = s
+            Y[newest] = y
+            rho[newest] = 1.0 / sy
+            count = min(count + 1, memory)
+            gamma = sy / float(y @ y)
+        x, f, g = x_new, f_new, g_new
+    if float(np.abs(g).max()) <= gtol:
+        return x, g, max_iter, True, "CONVERGENCE: max |gradient| <= gtol"
+    return x, g, max_iter, False, "STOP: TOTAL NO. OF ITERATIONS REACHED LIMIT"
 
 
 @dataclass
@@ -152,11 +330,8 @@ def minimize_enthalpy(
     g_force = 0.5 * force_tol * a * a * pressure * a
     g_cell = 0.5 * stress_tol * pressure * float(np.prod(p.L)) / n
     gtol = min(g_force, g_cell)
-    res = minimize(
-        fun, x0, jac=True, method="L-BFGS-B",
-        options={"maxiter": max_iter, "maxfun": 2 * max_iter, "gtol": gtol, "ftol": 0.0, "maxcor": 20},
-    )  # fmt: skip
-    pos, L = fun.unpack(res.x)
+    x, jac, nit, success, message = _lbfgs(fun, x0, gtol, max_iter, 2 * max_iter)
+    pos, L = fun.unpack(x)
     old_i, old_j, old_t, old_h = p.pair_i, p.pair_j, p.tangential, p.h_prev
     p.pos = np.ascontiguousarray(pos)
     p.L = L
@@ -173,12 +348,12 @@ def minimize_enthalpy(
     p.skin = p.skin if p.skin > 0 else skin
     p.integrator = None  # the cell moved: the next Simulation re-evaluates its parameters
     p.cell_gain = None
-    g = np.abs(res.jac)
+    g = np.abs(jac)
     return MinimizeReport(
-        iterations=int(res.nit),
+        iterations=int(nit),
         evaluations=int(fun.evals),
-        success=bool(res.success),
-        message=str(res.message),
+        success=bool(success),
+        message=message,
         max_grad_force=float(g[: 3 * n].max()) / (a * a * pressure * a),
         max_grad_cell=float(g[3 * n :].max()) * n / (pressure * float(np.prod(p.L))),
     )
