@@ -39,6 +39,17 @@ TARGETS = {
 KEYS = ("phi", "z", "z_star", "x0", "x2", "H_per_dof", "Q6")
 
 
+#: the rounds of a frictionless finish (protocols.stages._minimise_and_check): a round that stops short is retried
+RETRIED = ("enthalpy minimisation", "equilibrate mu=0")
+
+
+def _converged(stages: list[dict]) -> bool:
+    """Every stage met its criteria, but for the retried rounds of a frictionless finish, of which the last counts."""
+    last_round = max((k for k, s in enumerate(stages) if s["name"] in RETRIED), default=-1)
+    return all(s["converged"] for k, s in enumerate(stages)
+               if "agitation" not in s["name"] and (s["name"] not in RETRIED or k == last_round))  # fmt: skip
+
+
 def run_one(series, n, seed, pressure, cundall, out, gas_finish="md"):
     t0 = time.perf_counter()
     p = prepare(series, n, pressure, seed=seed, cundall=cundall, gas_finish=gas_finish)
@@ -46,7 +57,7 @@ def run_one(series, n, seed, pressure, cundall, out, gas_finish="md"):
     rec = analyse(p, series=series)
     steps = sum(s["steps"] for s in p.meta["stages"])
     imax = max(s["inertia_max"] for s in p.meta["stages"])
-    conv = all(s["converged"] for s in p.meta["stages"] if "agitation" not in s["name"])
+    conv = _converged(p.meta["stages"])
     tag = ("faithful" if cundall == 0 else "fast") + ("" if gas_finish == "md" else f"-{gas_finish}")
     if out:
         save_packing(p, Path(out) / f"{series}_{n}_{seed}_{tag}.h5")
