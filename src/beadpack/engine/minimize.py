@@ -37,7 +37,7 @@ def _hertz_pairs(pos, radius, L, pair_i, pair_j, e_tilde, out):
     """Per-pair Hertz energy, force on j, and diagonal virial; frictionless.
 
     Serial: between two evaluations the serial L-BFGS recursion lets the threads sleep, and waking them made a
-    parallel loop cost 0.85 ms an evaluation against 0.19 ms serial (n = 4000, 2 threads, docs/model.md).
+    parallel loop cost 0.85 ms an evaluation against 0.19 ms serial (n = 4000, 2 threads, docs/protocols.md).
     """
     m = pair_i.shape[0]
     for k in range(m):
@@ -231,9 +231,10 @@ def _lbfgs(fun, x0: np.ndarray, gtol: float, max_iter: int, max_eval: int, memor
     an update skipped when ``s·y`` is not positive) and :func:`scipy.optimize.line_search` (strong Wolfe) for the
     step.  The first step, and the first after a restart, goes along −∇f and moves no variable by more than
     ``first_step`` (in diameters for a grain); the line search lengthens it as far as the Wolfe conditions allow.
-    A failed line search clears the memory and restarts along −∇f.  L-BFGS-B's compact form and Cauchy point
-    cost about 2 ms an iteration at n = 4000, twice the energy evaluation (docs/model.md); the two-loop recursion
-    costs a tenth of it.
+    A failed line search clears the memory and restarts along −∇f.  ``fun(x) → (f, ∇f)`` counts its calls in
+    ``fun.evals``, which ``max_eval`` bounds.  L-BFGS-B's compact form and Cauchy point cost about 2 ms an
+    iteration at n = 4000, twice the energy evaluation; the two-loop recursion costs about 0.36 ms
+    (docs/protocols.md, "The minimiser's own L-BFGS").
     """
     cached = _Cached(fun)
     x = np.array(x0, dtype=float)
