@@ -82,8 +82,7 @@ def _max_drift(pos, L, ref_pos, ref_L):
     for i in range(n):
         s = 0.0
         for a in range(3):
-            d = pos[i, a] / L[a] - ref_pos[i, a] / ref_L[a]
-            d = (d - np.rint(d)) * L[a]
+            d = min_image(pos[i, a] / L[a] - ref_pos[i, a] / ref_L[a], 1.0) * L[a]  # reduced: |·| < 1
             s += d * d
         if s > worst:
             worst = s
