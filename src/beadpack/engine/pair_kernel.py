@@ -15,7 +15,8 @@ exerts on j is ``F = N n + T``; grain j receives ``+F``, grain i ``-F``.
 * Objectivity: the stored T is carried with the rolling of the normal (projected
   on the new tangent plane, magnitude kept) and rotated about n by the mean spin
   of the pair, exactly (Rodrigues), so a rigid rotation leaves ``|T|`` unchanged.
-* Coulomb: ``|T| <= mu N``; ``mu = inf`` never slides, ``mu = 0`` has no T.
+* Coulomb: ``|T| <= mu N``; ``mu = inf`` never slides, ``mu = 0`` has no T.  A frictionless pair takes
+  :func:`_frictionless_law`, without the lever arms, the spin terms and the torques.
 * Normal viscous damping, a fraction ``zeta`` of critical for the pair's
   reduced mass: ``N_visc = -zeta * 2 sqrt(m* K_N) dh/dt`` ... added to the
   elastic part, and the total normal force is clipped at 0 (no attraction).
