@@ -273,25 +273,3 @@ def test_pair_sums_equals_bincount_bit_for_bit():
         got = pair_sums(i, j, f, n)
         assert got.shape == (n, 3)
         assert np.array_equal(got, want)
-
-
-def test_frictionless_law_is_the_full_law_at_mu_0():
-    """The time loop's frictionless law (no lever arms, no spin terms) gives the full law's force at μ = 0: to
-    round-off for any spins, since (ω × n)·n = 0, and no torque."""
-    from beadpack.engine.pair_kernel import ContactParams, _contact_law, _frictionless_law
-
-    rng = np.random.default_rng(11)
-    law = ContactParams(7e10 / (1 - 0.09), 0.8, 0.0, 0.05)
-    for _ in range(200):
-        ri, rj = rng.uniform(0.4e-3, 0.6e-3, 2)
-        n = rng.standard_normal(3)
-        n /= np.linalg.norm(n)
-        b = tuple(n * (ri + rj) * (1 - rng.uniform(1e-5, 1e-3)))
-        b = (*b, b[0] ** 2 + b[1] ** 2 + b[2] ** 2)
-        mi, mj = rng.uniform(1e-6, 2e-6, 2)
-        dv, wi, wj, t, e = (tuple(rng.standard_normal(3) * s) for s in (1e-3, 1.0, 1.0, 1e-3, 1e-2))
-        full = _contact_law(b, ri, rj, mi, mj, dv, wi, wj, t, 1e-6, e, law, 1e-8)
-        fric = _frictionless_law(b, ri, rj, mi, mj, dv, e, law)
-        assert np.allclose(fric[:3], full[:3], rtol=1e-12, atol=0)  # the force on j
-        assert np.allclose(fric[3:], full[8:11], rtol=1e-12, atol=0)  # n_tot, n_el, h
-        assert full[3:6] == (0.0, 0.0, 0.0)  # q = n × T = 0: the full law gives no torque either

@@ -15,8 +15,7 @@ exerts on j is ``F = N n + T``; grain j receives ``+F``, grain i ``-F``.
 * Objectivity: the stored T is carried with the rolling of the normal (projected
   on the new tangent plane, magnitude kept) and rotated about n by the mean spin
   of the pair, exactly (Rodrigues), so a rigid rotation leaves ``|T|`` unchanged.
-* Coulomb: ``|T| <= mu N``; ``mu = inf`` never slides, ``mu = 0`` has no T.  A frictionless pair takes
-  :func:`_frictionless_law`, without the lever arms, the spin terms and the torques.
+* Coulomb: ``|T| <= mu N``; ``mu = inf`` never slides, ``mu = 0`` has no T.
 * Normal viscous damping, a fraction ``zeta`` of critical for the pair's
   reduced mass: ``N_visc = -zeta * 2 sqrt(m* K_N) dh/dt`` ... added to the
   elastic part, and the total normal force is clipped at 0 (no attraction).
@@ -232,39 +231,6 @@ def _contact_law(b, ri, rj, mi, mj, dv, wi, wj, t, hp, e, law, dt):
     return (n_tot * nx + tx, n_tot * ny + ty, n_tot * nz + tz, qx, qy, qz, li, lj, n_tot, n_el, h, tx, ty, tz)
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
-def _frictionless_law(b, ri, rj, mi, mj, dv, e, law):
-    """:func:`_contact_law` of a frictionless pair (``law.mu == 0``): ``(fx, fy, fz, n_tot, n_el, h)``.
-
-    Without a tangential force there is no torque, and the spins drop out of the normal relative velocity
-    (``(ω × n) · n = 0``), so the lever arms and the spin terms are skipped: in the frictionless gas stages the
-    force is the same as the full law's to round-off, and bit for bit while the spins are zero, as such a gas
-    keeps them.
-    """
-    dx, dy, dz, d2 = b
-    dvx, dvy, dvz = dv
-    ex, ey, ez = e
-    e_tilde, alpha_t, mu, zeta = law
-    rs = ri + rj
-    d = math.sqrt(d2)
-    inv = 1.0 / d
-    irs = 1.0 / rs
-    nx = dx * inv
-    ny = dy * inv
-    nz = dz * inv
-    h = rs - d
-    kn = hertz_stiffness_1(h, ri * rj * irs, e_tilde)
-    n_el = hertz_force_from_stiffness_1(kn, h)
-    vx = dvx - ex * dx
-    vy = dvy - ey * dy
-    vz = dvz - ez * dz
-    vn = vx * nx + vy * ny + vz * nz
-    n_tot = n_el - zeta * 2.0 * math.sqrt(mi * mj / (mi + mj) * kn) * vn
-    if n_tot < 0.0:
-        n_tot = 0.0
-    return n_tot * nx, n_tot * ny, n_tot * nz, n_tot, n_el, h
-
-
 @nb.njit(cache=True, fastmath=True)
 def _table_chunk(lo, hi, grains, pairs, L, e, law, dt, out, update_history):
     """:func:`pair_forces` for the pairs ``lo:hi``; serial."""
@@ -285,16 +251,12 @@ def _table_chunk(lo, hi, grains, pairs, L, e, law, dt, out, update_history):
                 tang[k, 2] = 0.0
                 h_prev[k] = 0.0
             continue
-        dv = (vel[j, 0] - vel[i, 0], vel[j, 1] - vel[i, 1], vel[j, 2] - vel[i, 2])
-        if law.mu == 0.0:  # the time loop's frictionless law, so that the table gives its forces
-            fx, fy, fz, n_tot, n_el, h = _frictionless_law(b, radius[i], radius[j], mass[i], mass[j], dv, e, law)
-            qx = qy = qz = li = lj = tx = ty = tz = 0.0
-        else:
-            fx, fy, fz, qx, qy, qz, li, lj, n_tot, n_el, h, tx, ty, tz = _contact_law(
-                b, radius[i], radius[j], mass[i], mass[j], dv,
-                (omega[i, 0], omega[i, 1], omega[i, 2]), (omega[j, 0], omega[j, 1], omega[j, 2]),
-                (tang[k, 0], tang[k, 1], tang[k, 2]), h_prev[k], e, law, dt,
-            )  # fmt: skip
+        fx, fy, fz, qx, qy, qz, li, lj, n_tot, n_el, h, tx, ty, tz = _contact_law(
+            b, radius[i], radius[j], mass[i], mass[j],
+            (vel[j, 0] - vel[i, 0], vel[j, 1] - vel[i, 1], vel[j, 2] - vel[i, 2]),
+            (omega[i, 0], omega[i, 1], omega[i, 2]), (omega[j, 0], omega[j, 1], omega[j, 2]),
+            (tang[k, 0], tang[k, 1], tang[k, 2]), h_prev[k], e, law, dt,
+        )  # fmt: skip
         if update_history:
             tang[k, 0] = tx
             tang[k, 1] = ty
@@ -353,7 +315,6 @@ def _accumulate_chunk(c, grains, pairs, L, e, law, dt, buf):
     # unsigned indices spare numba's negative-index wraparound in the hot loop; the block
     # arrives zeroed (the particle kernel clears each row as it gathers it)
     off = np.uint64(c * n)
-    frictionless = law.mu == 0.0  # no torques: a cheaper law (_frictionless_law), the gas stages of A, A0, C
     v0 = 0.0
     v1 = 0.0
     v2 = 0.0
@@ -371,38 +332,32 @@ def _accumulate_chunk(c, grains, pairs, L, e, law, dt, buf):
             tang[k, 2] = 0.0
             h_prev[k] = 0.0
             continue
-        dv = (vel[j, 0] - vel[i, 0], vel[j, 1] - vel[i, 1], vel[j, 2] - vel[i, 2])
-        a = off + i
-        q = off + j
-        if frictionless:
-            fx, fy, fz, n_tot, n_el, h = _frictionless_law(b, ri, rj, mass[i], mass[j], dv, e, law)
-            tang[k, 0] = 0.0
-            tang[k, 1] = 0.0
-            tang[k, 2] = 0.0
-        else:
-            fx, fy, fz, qx, qy, qz, li, lj, n_tot, n_el, h, tx, ty, tz = _contact_law(
-                b, ri, rj, mass[i], mass[j], dv,
-                (omega[i, 0], omega[i, 1], omega[i, 2]), (omega[j, 0], omega[j, 1], omega[j, 2]),
-                (tang[k, 0], tang[k, 1], tang[k, 2]), h_prev[k], e, law, dt,
-            )  # fmt: skip
-            tang[k, 0] = tx
-            tang[k, 1] = ty
-            tang[k, 2] = tz
-            acc[a, 3] -= li * qx
-            acc[a, 4] -= li * qy
-            acc[a, 5] -= li * qz
-            acc[q, 3] -= lj * qx
-            acc[q, 4] -= lj * qy
-            acc[q, 5] -= lj * qz
+        fx, fy, fz, qx, qy, qz, li, lj, n_tot, n_el, h, tx, ty, tz = _contact_law(
+            b, ri, rj, mass[i], mass[j],
+            (vel[j, 0] - vel[i, 0], vel[j, 1] - vel[i, 1], vel[j, 2] - vel[i, 2]),
+            (omega[i, 0], omega[i, 1], omega[i, 2]), (omega[j, 0], omega[j, 1], omega[j, 2]),
+            (tang[k, 0], tang[k, 1], tang[k, 2]), h_prev[k], e, law, dt,
+        )  # fmt: skip
+        tang[k, 0] = tx
+        tang[k, 1] = ty
+        tang[k, 2] = tz
         h_prev[k] = h
         if h > hm:
             hm = h
+        a = off + i
+        q = off + j
         acc[a, 0] -= fx
         acc[a, 1] -= fy
         acc[a, 2] -= fz
+        acc[a, 3] -= li * qx
+        acc[a, 4] -= li * qy
+        acc[a, 5] -= li * qz
         acc[q, 0] += fx
         acc[q, 1] += fy
         acc[q, 2] += fz
+        acc[q, 3] -= lj * qx
+        acc[q, 4] -= lj * qy
+        acc[q, 5] -= lj * qz
         v0 += fx * b[0]
         v1 += fy * b[1]
         v2 += fz * b[2]
