@@ -33,7 +33,8 @@ WARM = (
 )
 
 
-def _env(src: Path | None) -> dict:
+def tree_env(src: Path | None) -> dict:
+    """The thread environment of the benchmarks, with ``src`` (None: this tree) first on ``PYTHONPATH``."""
     env = bench_engine.thread_env()
     env.pop("PYTHONPATH", None)
     if src is not None:
@@ -60,10 +61,10 @@ def main() -> None:
     trees = {"before": args.before.resolve(), "after": None}
     order = ["before", "after"] if args.order == "before-first" else ["after", "before"]
     for name in order:  # warm each tree's numba cache outside the timing
-        subprocess.run([sys.executable, "-c", WARM, str(args.state)], env=_env(trees[name]), check=True)
+        subprocess.run([sys.executable, "-c", WARM, str(args.state)], env=tree_env(trees[name]), check=True)
     rows, walls = {}, {}
     for name in order:
-        rows[name], walls[name] = run_cycle(args.state, args.output / name, _env(trees[name]))
+        rows[name], walls[name] = run_cycle(args.state, args.output / name, tree_env(trees[name]))
     print(f"order: {' then '.join(order)}; 1-min load average at the start: {load0:.2f}")
     print_cycles({k: rows[k] for k in ("before", "after")}, walls, "tree")
     print(f"ratio (after / before), wall: {walls['after'] / walls['before']:.2f}")

@@ -28,7 +28,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import bench_engine  # noqa: E402
+from bench_cycle import tree_env  # noqa: E402
 
 FINISH = """
 import json, sys, time
@@ -48,17 +48,9 @@ print(json.dumps({"seed": rec["seed"], "seconds": seconds, "stages": stages, "ph
 STATS = ("phi", "z_star", "x0", "B", "G")
 
 
-def _env(src: Path | None) -> dict:
-    env = bench_engine.thread_env()
-    env.pop("PYTHONPATH", None)
-    if src is not None:
-        env["PYTHONPATH"] = str(src)
-    return env
-
-
 def finish(gas: Path, src: Path | None) -> dict:
     """``prepare("A0", gas=...)`` in a fresh process of the tree ``src`` (None: this one); its JSON line."""
-    out = subprocess.run([sys.executable, "-c", FINISH, str(gas)], env=_env(src), check=True, capture_output=True,
+    out = subprocess.run([sys.executable, "-c", FINISH, str(gas)], env=tree_env(src), check=True, capture_output=True,
                          text=True).stdout  # fmt: skip
     return json.loads(out.strip().splitlines()[-1])
 

@@ -132,20 +132,23 @@ class _Enthalpy:
         self.ref_L = L.copy()
         self.out = np.zeros((self.pi.shape[0], 7))
 
-    def unpack(self, x):
+    def _positions(self, x, pos):
+        """The cell lengths and grain positions (into ``pos``) of the variables ``x``; returns ``(L, scale)``."""
         L = np.exp(x[3 * self.n :] / self.n)
         # reduced coordinates: the grains follow the cell affinely
+        scale = self.a * L / self.L_ref
+        _unpack_positions(x, scale, L, pos)
+        return L, scale
+
+    def unpack(self, x):
         pos = np.empty((self.n, 3))
-        _unpack_positions(x, self.a * L / self.L_ref, L, pos)
-        return pos, L
+        return pos, self._positions(x, pos)[0]
 
     def __call__(self, x):
         self.evals += 1
         n = self.n
-        L = np.exp(x[3 * n :] / n)
-        scale = self.a * L / self.L_ref
         pos = self.pos
-        _unpack_positions(x, scale, L, pos)
+        L, scale = self._positions(x, pos)
         # rebuild when a grain may have crossed the skin (non-affine motion + strain)
         dmax = _max_drift(pos, L, self.ref_pos, self.ref_L)
         strain = float(np.abs(L / self.ref_L - 1).max())
@@ -257,9 +260,7 @@ def _lbfgs(fun, x0: np.ndarray, gtol: float, max_iter: int, max_eval: int, memor
             np.multiply(g, -first_step / float(np.abs(g).max()), out=d)
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", "The line search algorithm")  # a failure returns None
-            alpha, _, _, f_new, _, _ = line_search(
-                lambda z: cached(z)[0], lambda z: cached(z)[1], x, d, g, f, c1=1e-4, c2=0.9
-            )  # fmt: skip
+            alpha = line_search(lambda z: cached(z)[0], lambda z: cached(z)[1], x, d, g, f, c1=1e-4, c2=0.9)[0]
         if alpha is None:
             if restarted or not count:
                 return x, g, it, False, "ABNORMAL: the line search failed along the steepest descent"
