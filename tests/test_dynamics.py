@@ -256,3 +256,23 @@ def test_an_equilibrium_check_from_the_refresh_contacts_is_the_check_from_scratc
     r = sim.relax(300, equilibrium_every=100)
     assert p.step % sim.refresh_every == 0 and sim._refreshed[0] == p.step
     assert r.equilibrium == equilibrium_report(p, ctl, sim.criteria)
+
+
+def test_the_frictionless_time_loop_gives_the_full_law_s_forces_and_no_history():
+    """Under μ = 0 the time loop runs a law of its own without torques or spin terms
+    (``pair_kernel._frictionless_law``); it must give the full law's forces, with spins and a stale history present."""
+    from beadpack.engine.geometry import pair_sums
+
+    p = load_packing(Path(__file__).parent / "golden" / "state_A.h5")
+    p.law = ContactLaw(mu=0.0, zeta=p.law.zeta)
+    rng = np.random.default_rng(5)
+    sim = Simulation(p, CellControl.fixed())
+    p.omega[:] = rng.normal(size=p.omega.shape) * 1e3  # the spins drop out of the normal relative velocity
+    p.tangential[:] = rng.normal(size=p.tangential.shape)  # a history that μ = 0 must not use
+    table = sim.pair_table()
+    want = pair_sums(p.pair_i, p.pair_j, table[:, :3], p.n)
+    assert np.count_nonzero(table[:, 9]) > 2 * p.n  # a jammed packing: z > 4
+    sim.run(1)
+    scale = np.abs(want).max()
+    np.testing.assert_allclose(p.force, want, rtol=0, atol=1e-12 * scale)
+    assert not p.torque.any() and not p.tangential.any()

@@ -9,3 +9,8 @@ the estimates: ``estimates`` (statistics and every estimate of a state), ``effec
 
 May import: ``beadpack.core``, ``beadpack.engine``, ``beadpack.structure``.
 """
+
+from beadpack.core.jit_cache import install as _stamp_kernel_cache
+
+# before any kernel of this stage loads from numba's cache: an edit of any kernel module invalidates them all
+_stamp_kernel_cache()

@@ -10,3 +10,8 @@ exact restarts). Kernels take typed records (``Grains``, ``PairList``, ``CellSta
 
 May import: ``beadpack.core``.
 """
+
+from beadpack.core.jit_cache import install as _stamp_kernel_cache
+
+# before any kernel of this stage loads from numba's cache: an edit of any kernel module invalidates them all
+_stamp_kernel_cache()

@@ -628,6 +628,9 @@ class Simulation:
                          float(c.cell_damping), self._rate_cap)  # fmt: skip
         step = StepParams(float(p.dt), self.cundall, self._rmax)
         law = contact_params(p.material, p.law)
+        if law.mu == 0.0:
+            # the frictionless pair kernel leaves the history alone: without friction it is zero
+            p.tangential.fill(0.0)
         grains, pairs = self._grains(), self._pairs()
         every = nsteps if self.nchunk == 1 else ADAPT_EVERY
         done = 0

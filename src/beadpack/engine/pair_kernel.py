@@ -231,6 +231,39 @@ def _contact_law(b, ri, rj, mi, mj, dv, wi, wj, t, hp, e, law, dt):
     return (n_tot * nx + tx, n_tot * ny + ty, n_tot * nz + tz, qx, qy, qz, li, lj, n_tot, n_el, h, tx, ty, tz)
 
 
+@nb.njit(cache=True, fastmath=True, inline="always")
+def _frictionless_law(b, ri, rj, mi, mj, dv, e, law):
+    """:func:`_contact_law` of a frictionless pair (``law.mu == 0``): ``(fx, fy, fz, h)``, the force on j
+    and the overlap.
+
+    Without a tangential force there is no torque, and the spins drop out of the normal relative velocity
+    (``(ω × n) · n = 0``), so the lever arms and the spin terms are left out.  The force is the full law's to
+    round-off, not bit for bit (LLVM contracts the shorter expressions differently; tests/test_dynamics.py).
+    """
+    dx, dy, dz, d2 = b
+    dvx, dvy, dvz = dv
+    ex, ey, ez = e
+    e_tilde, alpha_t, mu, zeta = law
+    rs = ri + rj
+    d = math.sqrt(d2)
+    inv = 1.0 / d
+    irs = 1.0 / rs
+    nx = dx * inv
+    ny = dy * inv
+    nz = dz * inv
+    h = rs - d
+    kn = hertz_stiffness_1(h, ri * rj * irs, e_tilde)
+    n_el = hertz_force_from_stiffness_1(kn, h)
+    vx = dvx - ex * dx
+    vy = dvy - ey * dy
+    vz = dvz - ez * dz
+    vn = vx * nx + vy * ny + vz * nz
+    n_tot = n_el - zeta * 2.0 * math.sqrt(mi * mj / (mi + mj) * kn) * vn
+    if n_tot < 0.0:
+        n_tot = 0.0
+    return n_tot * nx, n_tot * ny, n_tot * nz, h
+
+
 @nb.njit(cache=True, fastmath=True)
 def _table_chunk(lo, hi, grains, pairs, L, e, law, dt, out, update_history):
     """:func:`pair_forces` for the pairs ``lo:hi``; serial."""
@@ -367,6 +400,55 @@ def _accumulate_chunk(c, grains, pairs, L, e, law, dt, buf):
     h_max[c] = hm
 
 
+@nb.njit(cache=True, fastmath=True, error_model="numpy")
+def _accumulate_chunk_frictionless(c, grains, pairs, L, e, law, buf):
+    """:func:`_accumulate_chunk` for ``law.mu == 0`` (the gas stages of A, A0 and C): the same sums without the
+    torques (their blocks stay zero) and without the tangential history (``Simulation`` zeroes it before a
+    frictionless run).  A function of its own, so that the frictional chunk compiles to the same code as before."""
+    pos, vel, radius, mass = grains.pos, grains.vel, grains.radius, grains.mass
+    pair_i, pair_j, active, h_prev = pairs.i, pairs.j, pairs.active, pairs.h_prev
+    bounds = pairs.bounds
+    acc, virial, h_max = buf.acc, buf.virial, buf.h_max
+    n = pos.shape[0]
+    Lx, Ly, Lz = L[0], L[1], L[2]
+    off = np.uint64(c * n)
+    v0 = 0.0
+    v1 = 0.0
+    v2 = 0.0
+    hm = 0.0
+    for k in range(np.uint64(bounds[c]), np.uint64(bounds[c + 1])):
+        i = np.uint64(pair_i[k])
+        j = np.uint64(pair_j[k])
+        b = _branch(pos[i, 0], pos[i, 1], pos[i, 2], pos[j, 0], pos[j, 1], pos[j, 2], Lx, Ly, Lz)
+        ri = radius[i]
+        rj = radius[j]
+        rs = ri + rj
+        if b[3] >= rs * rs or active[k] == 0:
+            h_prev[k] = 0.0
+            continue
+        fx, fy, fz, h = _frictionless_law(
+            b, ri, rj, mass[i], mass[j], (vel[j, 0] - vel[i, 0], vel[j, 1] - vel[i, 1], vel[j, 2] - vel[i, 2]), e, law
+        )
+        h_prev[k] = h
+        if h > hm:
+            hm = h
+        a = off + i
+        q = off + j
+        acc[a, 0] -= fx
+        acc[a, 1] -= fy
+        acc[a, 2] -= fz
+        acc[q, 0] += fx
+        acc[q, 1] += fy
+        acc[q, 2] += fz
+        v0 += fx * b[0]
+        v1 += fy * b[1]
+        v2 += fz * b[2]
+    virial[c, 0] = v0
+    virial[c, 1] = v1
+    virial[c, 2] = v2
+    h_max[c] = hm
+
+
 @nb.njit(cache=True, parallel=True)
 def pair_forces_accumulate(grains, pairs, L, strain_rate, law, dt, buf):
     """The time loop's pair kernel: forces and torques summed per grain, race-free.
@@ -382,8 +464,12 @@ def pair_forces_accumulate(grains, pairs, L, strain_rate, law, dt, buf):
     arrays held in a named tuple (numba issues 5872, 7135), a plain function does not.
     """
     e = (strain_rate[0], strain_rate[1], strain_rate[2])
+    frictionless = law.mu == 0.0
     for c in nb.prange(pairs.bounds.shape[0] - 1):
-        _accumulate_chunk(c, grains, pairs, L, e, law, dt, buf)
+        if frictionless:
+            _accumulate_chunk_frictionless(c, grains, pairs, L, e, law, buf)
+        else:
+            _accumulate_chunk(c, grains, pairs, L, e, law, dt, buf)
 
 
 def chunk_bounds(count: int, nchunk: int) -> np.ndarray:

@@ -18,7 +18,6 @@ state into ``paths/NAME/SERIES_sNN_LNN/``; a rerun of a killed one resumes after
 from __future__ import annotations
 
 import datetime as _dt
-import hashlib
 import os
 import time
 import warnings
@@ -27,6 +26,7 @@ from typing import Any
 
 from beadpack.core.errors import BeadpackError
 from beadpack.core.threads import at_most_threads
+from beadpack.core.version import sources_digest
 from beadpack.study.spec import (
     _STATE_KINDS,
     COMPRESS_TO,
@@ -39,8 +39,6 @@ from beadpack.study.spec import (
     resolve_function,
     triaxial_kind,
 )
-
-_CODE: str | None = None
 
 
 def _report_dict(rep: Any) -> dict | None:
@@ -257,14 +255,7 @@ def _execute_step(task: dict, out_dir: Path) -> dict:
 
 def code_fingerprint() -> str:
     """SHA-256 of beadpack's Python sources: which engine computed a step (kept in every record)."""
-    global _CODE
-    if _CODE is None:
-        h = hashlib.sha256()
-        root = Path(__file__).resolve().parents[1]
-        for f in sorted(root.rglob("*.py")):
-            h.update(str(f.relative_to(root)).encode() + b"\0" + f.read_bytes())
-        _CODE = h.hexdigest()
-    return _CODE
+    return sources_digest()
 
 
 def _run_step(task: dict, out_dir: str) -> dict:
