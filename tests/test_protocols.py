@@ -314,3 +314,20 @@ def test_gas_finish_minimise_hands_a_jammed_gas_to_the_minimiser():
         PrepareOptions(gas_finish="fast")
     with pytest.raises(ParameterError, match="needs a frictionless gas"):
         jam(granular_gas(50, 0.4, seed=1, law=ContactLaw(mu=0.3)), 1e4, gas_finish="minimise")
+
+
+def test_a_preparation_that_ends_unequilibrated_says_so(monkeypatch):
+    """A frictionless finish whose every round fails (seen on an A0 gas at n = 4000) leaves a state that is
+    not equilibrated: prepare must warn, not return it silently."""
+    import beadpack.protocols.stages as stages
+    from beadpack.engine.minimize import MinimizeReport
+    from beadpack.protocols.series import prepare
+
+    def no_minimum(p, pressure, **kw):  # a minimiser that gets nowhere
+        return MinimizeReport(iterations=0, evaluations=0, success=False, message="stub", max_grad_force=1.0,
+                              max_grad_cell=1.0)
+
+    monkeypatch.setattr(stages, "minimize_enthalpy", no_minimum)
+    with pytest.warns(RuntimeWarning, match=r"prepare\('A0', n=64, seed=1\): the state is not equilibrated"):
+        p = prepare("A0", 64, seed=1, max_steps=500)
+    assert not p.meta["stages"][-1]["converged"]

@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
@@ -296,7 +297,22 @@ def prepare(
         "psd": opts.psd.to_dict(), "gas_given": gas is not None, "gas_finish": opts.gas_finish,
         "mass_floor": opts.mass_floor,
     }  # fmt: skip
+    warn_if_unfinished(p, f"prepare({series!r}, n={n}, seed={seed})")
     return p
+
+
+def warn_if_unfinished(p: Packing, what: str) -> bool:
+    """Warn (RuntimeWarning) when the last stage of ``p.meta["stages"]`` did not meet its criteria; True if it did.
+
+    Seen: an A0 gas on which four rounds of the minimiser and its MD checks all fail (docs/protocols.md).
+    """
+    stages = p.meta.get("stages") or []
+    if not stages or stages[-1].get("converged", True):
+        return True
+    last = stages[-1]
+    warnings.warn(f"{what}: the state is not equilibrated: its last stage, {last['name']!r}, did not meet the "
+                  f"equilibrium criteria in {last['steps']} steps (p.meta['stages'])", RuntimeWarning, stacklevel=3)
+    return False
 
 
 def _recipe_line(rec) -> str:
