@@ -276,3 +276,41 @@ def test_the_frictionless_time_loop_gives_the_full_law_s_forces_and_no_history()
     scale = np.abs(want).max()
     np.testing.assert_allclose(p.force, want, rtol=0, atol=1e-12 * scale)
     assert not p.torque.any() and not p.tangential.any()
+
+
+def test_a_list_left_by_another_chunk_count_is_put_in_this_run_s_order(monkeypatch):
+    """A stored list in a one-block traversal order (every contact first) is reordered for two chunks, so that
+    each chunk gets its share of the contacts: the same pairs with the same history, each pair's force the same
+    bit for bit; a list that fits the chunks, as a saved run leaves it, is left as it is (exact restarts)."""
+    import numba as nb
+
+    import beadpack.engine.dynamics as dyn
+    from beadpack.engine.neighbours import fits_blocks
+    from beadpack.engine.pair_kernel import chunk_bounds
+
+    if nb.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("needs two numba threads")
+    p = load_packing(Path(__file__).resolve().parent / "golden" / "state_A.h5")
+    assert not fits_blocks(p.pair_i, p.pair_j, p.n, 2)
+    before = Simulation(p.copy(), CellControl.fixed(), cundall=0.0)
+    table_before = before.pair_table()
+    keys_before = p.pair_i.astype(np.int64) * p.n + p.pair_j
+    monkeypatch.setattr(dyn, "SERIAL_BELOW", 0)
+    outer = nb.get_num_threads()
+    nb.set_num_threads(2)
+    try:
+        sim = Simulation(p, CellControl.fixed(), cundall=0.0)
+        assert sim.nchunk == 2
+        assert fits_blocks(p.pair_i, p.pair_j, p.n, 2)
+        keys = p.pair_i.astype(np.int64) * p.n + p.pair_j
+        o = np.argsort(keys_before)[np.searchsorted(np.sort(keys_before), keys)]
+        assert np.array_equal(keys_before[o], keys)
+        assert np.array_equal(sim.pair_table(), table_before[o])
+        b = chunk_bounds(keys.size, 2)
+        share = [int((p.h_prev[lo:hi] > 0).sum()) for lo, hi in zip(b[:-1], b[1:], strict=True)]
+        assert abs(share[0] - share[1]) < 0.2 * sum(share), share
+        order = p.pair_i.copy()
+        Simulation(p, CellControl.fixed(), cundall=0.0)
+        assert np.array_equal(p.pair_i, order)
+    finally:
+        nb.set_num_threads(outer)

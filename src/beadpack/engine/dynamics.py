@@ -53,7 +53,7 @@ from beadpack.engine.cell import CellControl
 from beadpack.engine.equilibrium import EquilibriumCriteria, EquilibriumReport, equilibrium_report
 from beadpack.engine.geometry import min_image, pair_sums
 from beadpack.engine.hertz import hertz_impact_overlap, hertz_overlap_from_force, hertz_stiffness
-from beadpack.engine.neighbours import build_pairs, remap_history, traversal_order
+from beadpack.engine.neighbours import build_pairs, fits_blocks, remap_history, reorder_for_blocks, traversal_order
 from beadpack.engine.pair_kernel import (
     NCOL,
     Buffers,
@@ -484,6 +484,11 @@ class Simulation:
                 or self._allowed is not None):  # fmt: skip
             self._rebuild(first=packing.nbr_pos is None)
         else:
+            if not fits_blocks(packing.pair_i, packing.pair_j, n, self.nchunk):
+                # a list that a run with another chunk count left: the same pairs, put in this run's order
+                o = reorder_for_blocks(packing.pair_i, packing.pair_j, packing.h_prev, n, self.nchunk)
+                packing.pair_i, packing.pair_j = packing.pair_i[o], packing.pair_j[o]
+                packing.tangential, packing.h_prev = packing.tangential[o], packing.h_prev[o]
             self._pair_setup()
         # the kinetic stress of the last half step, as the particle kernel leaves it
         self._buf.kin[0] = np.einsum("i,ia->a", self._mass, packing.vel * packing.vel)

@@ -189,6 +189,32 @@ def traversal_order(h_prev: np.ndarray, nblock: int) -> np.ndarray:
     return np.concatenate(parts) if parts else np.zeros(0, np.int64)
 
 
+def fits_blocks(pair_i: np.ndarray, pair_j: np.ndarray, n: int, nblock: int) -> bool:
+    """Whether a stored list is in a traversal order of ``nblock`` blocks (:func:`traversal_order`): block ``c``
+    of :func:`~beadpack.engine.pair_kernel.chunk_bounds` holds the ``c``-th slice of the key-sorted list.
+
+    A list that a run with another chunk count left is in general not: a one-block order puts every contact
+    first, so the first of two chunks gets most of the contacts and its thread does most of the work
+    (a 4000-grain state saved by a one-thread run, 8903 against 3580 contacts; docs/model.md).
+    """
+    from beadpack.engine.pair_kernel import chunk_bounds
+
+    if nblock <= 1 or pair_i.shape[0] == 0:
+        return True
+    keys = pair_i.astype(np.int64) * n + pair_j
+    b = chunk_bounds(keys.shape[0], nblock)
+    ends = [(keys[lo:hi].min(), keys[lo:hi].max()) for lo, hi in zip(b[:-1], b[1:], strict=True) if hi > lo]
+    return all(ends[c][1] < ends[c + 1][0] for c in range(len(ends) - 1))
+
+
+def reorder_for_blocks(pair_i: np.ndarray, pair_j: np.ndarray, h_prev: np.ndarray, n: int, nblock: int) -> np.ndarray:
+    """The permutation that puts a stored list in the traversal order of ``nblock`` blocks, by the contacts of
+    ``h_prev`` (the list's pairs and history are unchanged, only their order)."""
+    keys = pair_i.astype(np.int64) * n + pair_j
+    by_key = np.argsort(keys, kind="stable")
+    return by_key[traversal_order(h_prev[by_key], nblock)]
+
+
 @nb.njit(cache=True)
 def _merge_history(old_i, old_j, old_tang, old_hprev, new_i, new_j, n):
     """Merge of two key-sorted lists: the new list takes the old history of its pairs."""
