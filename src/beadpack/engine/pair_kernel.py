@@ -120,6 +120,35 @@ def _branch(xi, yi, zi, xj, yj, zj, Lx, Ly, Lz):
 
 
 @nb.njit(cache=True, fastmath=True, inline="always")
+def _normal_part(b, ri, rj, e_tilde):
+    """The normal geometry and Hertz force of a touching pair, the part that every contact law shares:
+    ``(d, irs, nx, ny, nz, h, kn, n_el)``, the centre distance, 1/(R_i + R_j), the unit normal from i to j,
+    the overlap, K_N and the elastic N (eq. 3).  ``b = (dx, dy, dz, d2)`` as :func:`_branch` gives it."""
+    dx, dy, dz, d2 = b
+    rs = ri + rj
+    d = math.sqrt(d2)
+    inv = 1.0 / d
+    irs = 1.0 / rs
+    nx = dx * inv
+    ny = dy * inv
+    nz = dz * inv
+    h = rs - d
+    kn = hertz_stiffness_1(h, ri * rj * irs, e_tilde)
+    n_el = hertz_force_from_stiffness_1(kn, h)
+    return d, irs, nx, ny, nz, h, kn, n_el
+
+
+@nb.njit(cache=True, fastmath=True, inline="always")
+def _damped_normal_force(n_el, kn, mi, mj, vn, zeta):
+    """Elastic plus viscous normal force, never attractive: ``N = N_el − ζ 2 √(m* K_N) dh/dt`` clipped at 0,
+    with ``vn = −dh/dt`` the normal relative velocity (module docstring)."""
+    n_tot = n_el - zeta * 2.0 * math.sqrt(mi * mj / (mi + mj) * kn) * vn
+    if n_tot < 0.0:
+        n_tot = 0.0
+    return n_tot
+
+
+@nb.njit(cache=True, fastmath=True, inline="always")
 def _contact_law(b, ri, rj, mi, mj, dv, wi, wj, t, hp, e, law, dt):
     """The contact law of one touching pair (module docstring); scalars and tuples of scalars only.
 
@@ -138,16 +167,7 @@ def _contact_law(b, ri, rj, mi, mj, dv, wi, wj, t, hp, e, law, dt):
     tx, ty, tz = t
     ex, ey, ez = e
     e_tilde, alpha_t, mu, zeta = law
-    rs = ri + rj
-    d = math.sqrt(d2)
-    inv = 1.0 / d
-    irs = 1.0 / rs
-    nx = dx * inv
-    ny = dy * inv
-    nz = dz * inv
-    h = rs - d
-    kn = hertz_stiffness_1(h, ri * rj * irs, e_tilde)
-    n_el = hertz_force_from_stiffness_1(kn, h)
+    d, irs, nx, ny, nz, h, kn, n_el = _normal_part(b, ri, rj, e_tilde)
     # lever arms that sum to |r_ij|: a rigid rotation of the pair then gives
     # no relative motion of the contact points (objectivity)
     li = ri * d * irs
@@ -161,10 +181,7 @@ def _contact_law(b, ri, rj, mi, mj, dv, wi, wj, t, hp, e, law, dt):
     vy = dvy - ey * dy - lj * cjy - li * ciy
     vz = dvz - ez * dz - lj * cjz - li * ciz
     vn = vx * nx + vy * ny + vz * nz
-    # normal force: elastic + viscous, never attractive
-    n_tot = n_el - zeta * 2.0 * math.sqrt(mi * mj / (mi + mj) * kn) * vn
-    if n_tot < 0.0:
-        n_tot = 0.0
+    n_tot = _damped_normal_force(n_el, kn, mi, mj, vn, zeta)
     if mu == 0.0:
         tx = 0.0
         ty = 0.0
@@ -244,23 +261,12 @@ def _frictionless_law(b, ri, rj, mi, mj, dv, e, law):
     dvx, dvy, dvz = dv
     ex, ey, ez = e
     e_tilde, alpha_t, mu, zeta = law
-    rs = ri + rj
-    d = math.sqrt(d2)
-    inv = 1.0 / d
-    irs = 1.0 / rs
-    nx = dx * inv
-    ny = dy * inv
-    nz = dz * inv
-    h = rs - d
-    kn = hertz_stiffness_1(h, ri * rj * irs, e_tilde)
-    n_el = hertz_force_from_stiffness_1(kn, h)
+    d, irs, nx, ny, nz, h, kn, n_el = _normal_part(b, ri, rj, e_tilde)
     vx = dvx - ex * dx
     vy = dvy - ey * dy
     vz = dvz - ez * dz
     vn = vx * nx + vy * ny + vz * nz
-    n_tot = n_el - zeta * 2.0 * math.sqrt(mi * mj / (mi + mj) * kn) * vn
-    if n_tot < 0.0:
-        n_tot = 0.0
+    n_tot = _damped_normal_force(n_el, kn, mi, mj, vn, zeta)
     return n_tot * nx, n_tot * ny, n_tot * nz, h
 
 
