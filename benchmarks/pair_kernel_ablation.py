@@ -77,7 +77,7 @@ def kernel_source() -> str:
         return src[:head].rindex("@nb.njit")
 
     law = src[start("_cross") : start("_frictionless_law")]
-    chunk = src[start("_accumulate_chunk") : start("_accumulate_chunk_frictionless")]
+    chunk = src[start("_pair_at") : start("_accumulate_chunk_frictionless")]
     return (HEADER + law + chunk + FOOTER).replace("cache=True", "cache=False")
 
 

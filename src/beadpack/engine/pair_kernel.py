@@ -342,30 +342,49 @@ def pair_forces(grains, pairs, L, strain_rate, law, dt, out, update_history):
         _table_chunk(bounds[c], bounds[c + 1], grains, pairs, L, e, law, dt, out, update_history)
 
 
+@nb.njit(cache=True, fastmath=True, inline="always")
+def _pair_at(k, pos, radius, pairs, Lx, Ly, Lz):
+    """Pair ``k`` of the list as the time loop's chunks take it: ``(i, j, b, ri, rj, touching)``, the grains as
+    unsigned indices (they spare numba's negative-index wraparound), the branch vector of :func:`_branch`, the
+    radii, and whether the pair is an active, touching contact."""
+    i = np.uint64(pairs.i[k])
+    j = np.uint64(pairs.j[k])
+    b = _branch(pos[i, 0], pos[i, 1], pos[i, 2], pos[j, 0], pos[j, 1], pos[j, 2], Lx, Ly, Lz)
+    ri = radius[i]
+    rj = radius[j]
+    rs = ri + rj
+    return i, j, b, ri, rj, not (b[3] >= rs * rs or pairs.active[k] == 0)
+
+
+@nb.njit(cache=True, fastmath=True, inline="always")
+def _add_pair_force(acc, a, q, fx, fy, fz):
+    """The force ``F`` on j and ``−F`` on i, added to the rows ``q`` and ``a`` of a chunk's block."""
+    acc[a, 0] -= fx
+    acc[a, 1] -= fy
+    acc[a, 2] -= fz
+    acc[q, 0] += fx
+    acc[q, 1] += fy
+    acc[q, 2] += fz
+
+
 @nb.njit(cache=True, fastmath=True, error_model="numpy")
 def _accumulate_chunk(c, grains, pairs, L, e, law, dt, buf):
     """:func:`pair_forces_accumulate` for pair chunk ``c``; serial."""
     pos, vel, omega, radius, mass = grains.pos, grains.vel, grains.omega, grains.radius, grains.mass
-    pair_i, pair_j, active, tang, h_prev = pairs.i, pairs.j, pairs.active, pairs.tang, pairs.h_prev
+    tang, h_prev = pairs.tang, pairs.h_prev
     bounds = pairs.bounds
     acc, virial, h_max = buf.acc, buf.virial, buf.h_max
     n = pos.shape[0]
     Lx, Ly, Lz = L[0], L[1], L[2]
-    # unsigned indices spare numba's negative-index wraparound in the hot loop; the block
-    # arrives zeroed (the particle kernel clears each row as it gathers it)
+    # the block arrives zeroed (the particle kernel clears each row as it gathers it)
     off = np.uint64(c * n)
     v0 = 0.0
     v1 = 0.0
     v2 = 0.0
     hm = 0.0
     for k in range(np.uint64(bounds[c]), np.uint64(bounds[c + 1])):
-        i = np.uint64(pair_i[k])
-        j = np.uint64(pair_j[k])
-        b = _branch(pos[i, 0], pos[i, 1], pos[i, 2], pos[j, 0], pos[j, 1], pos[j, 2], Lx, Ly, Lz)
-        ri = radius[i]
-        rj = radius[j]
-        rs = ri + rj
-        if b[3] >= rs * rs or active[k] == 0:
+        i, j, b, ri, rj, touching = _pair_at(k, pos, radius, pairs, Lx, Ly, Lz)
+        if not touching:
             tang[k, 0] = 0.0
             tang[k, 1] = 0.0
             tang[k, 2] = 0.0
@@ -385,15 +404,10 @@ def _accumulate_chunk(c, grains, pairs, L, e, law, dt, buf):
             hm = h
         a = off + i
         q = off + j
-        acc[a, 0] -= fx
-        acc[a, 1] -= fy
-        acc[a, 2] -= fz
+        _add_pair_force(acc, a, q, fx, fy, fz)
         acc[a, 3] -= li * qx
         acc[a, 4] -= li * qy
         acc[a, 5] -= li * qz
-        acc[q, 0] += fx
-        acc[q, 1] += fy
-        acc[q, 2] += fz
         acc[q, 3] -= lj * qx
         acc[q, 4] -= lj * qy
         acc[q, 5] -= lj * qz
@@ -412,7 +426,7 @@ def _accumulate_chunk_frictionless(c, grains, pairs, L, e, law, buf):
     torques (their blocks stay zero) and without the tangential history (``Simulation`` zeroes it before a
     frictionless run).  A function of its own, so that the frictional chunk compiles to the same code as before."""
     pos, vel, radius, mass = grains.pos, grains.vel, grains.radius, grains.mass
-    pair_i, pair_j, active, h_prev = pairs.i, pairs.j, pairs.active, pairs.h_prev
+    h_prev = pairs.h_prev
     bounds = pairs.bounds
     acc, virial, h_max = buf.acc, buf.virial, buf.h_max
     n = pos.shape[0]
@@ -423,13 +437,8 @@ def _accumulate_chunk_frictionless(c, grains, pairs, L, e, law, buf):
     v2 = 0.0
     hm = 0.0
     for k in range(np.uint64(bounds[c]), np.uint64(bounds[c + 1])):
-        i = np.uint64(pair_i[k])
-        j = np.uint64(pair_j[k])
-        b = _branch(pos[i, 0], pos[i, 1], pos[i, 2], pos[j, 0], pos[j, 1], pos[j, 2], Lx, Ly, Lz)
-        ri = radius[i]
-        rj = radius[j]
-        rs = ri + rj
-        if b[3] >= rs * rs or active[k] == 0:
+        i, j, b, ri, rj, touching = _pair_at(k, pos, radius, pairs, Lx, Ly, Lz)
+        if not touching:
             h_prev[k] = 0.0
             continue
         fx, fy, fz, h = _frictionless_law(
@@ -438,14 +447,7 @@ def _accumulate_chunk_frictionless(c, grains, pairs, L, e, law, buf):
         h_prev[k] = h
         if h > hm:
             hm = h
-        a = off + i
-        q = off + j
-        acc[a, 0] -= fx
-        acc[a, 1] -= fy
-        acc[a, 2] -= fz
-        acc[q, 0] += fx
-        acc[q, 1] += fy
-        acc[q, 2] += fz
+        _add_pair_force(acc, off + i, off + j, fx, fy, fz)
         v0 += fx * b[0]
         v1 += fy * b[1]
         v2 += fz * b[2]
