@@ -331,3 +331,34 @@ def test_a_preparation_that_ends_unequilibrated_says_so(monkeypatch):
     with pytest.warns(RuntimeWarning, match=r"prepare\('A0', n=64, seed=1\): the state is not equilibrated"):
         p = prepare("A0", 64, seed=1, max_steps=500)
     assert not p.meta["stages"][-1]["converged"]
+
+
+def test_a_failed_frictionless_finish_lets_the_gas_creep_and_starts_again(monkeypatch):
+    """When every round of the finish fails, the gas creeps under its own stage-1 settings and the rounds start
+    again (at most CREEP_RETRIES times); a finish that converges never creeps (its state is unchanged)."""
+    import beadpack.protocols.stages as stages
+    from beadpack.protocols.series import prepare
+
+    ok = prepare("A0", 64, seed=1, max_steps=200_000)
+    assert not [s for s in ok.meta["stages"] if s["name"] == "creep gas"]
+    assert ok.meta["stages"][-1]["converged"]
+
+    real = stages.equilibrate
+    checks = []
+
+    def failing_checks(p, control, **kw):  # the first four MD checks of the finish fail
+        rep = real(p, control, **kw)
+        if kw.get("name") == "equilibrate mu=0":
+            checks.append(rep.steps)
+            if len(checks) <= 4:
+                rep.converged = False
+        return rep
+
+    monkeypatch.setattr(stages, "equilibrate", failing_checks)
+    monkeypatch.setattr(stages, "CREEP_STEPS", 3000)
+    p = prepare("A0", 64, seed=1, max_steps=200_000)
+    names = [s["name"] for s in p.meta["stages"]]
+    creeps = [k for k, name in enumerate(names) if name == "creep gas"]
+    assert len(creeps) == 1 and p.meta["stages"][creeps[0]]["steps"] == 3000
+    assert names[creeps[0] + 1] == "enthalpy minimisation"  # the rounds start again after the creep
+    assert len(checks) == 5 and p.meta["stages"][-1]["converged"]

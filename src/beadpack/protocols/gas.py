@@ -30,6 +30,7 @@ from beadpack.protocols.stages import (
     GAS_VELOCITY_PRESSURE,
     LOOSE_FACTOR,
     QUASISTATIC_INERTIA,
+    GasStage,
     StageReport,
     _log_stage,
     _minimise_and_check,
@@ -232,6 +233,7 @@ def jam(
         p.law = ContactLaw(mu=mu, zeta=gas_zeta)
     loose = EquilibriumCriteria().scaled(pre_factor)
     gas_ctl = CellControl.isotropic(pressure, inertia=inertia)
+    gas_stage = GasStage(gas_ctl, float(cundall), p.law)  # how stage 1 runs, for a failed finish to continue it
     if gas_finish == "minimise":
         rep0 = compress_until_jammed(p, gas_ctl, name=f"compress gas mu={mu}", cundall=cundall, max_steps=max_steps,
                                      snapshot=snapshot, done_before=done_before)  # fmt: skip
@@ -251,7 +253,7 @@ def jam(
     ctl = CellControl.isotropic(pressure, inertia=final_inertia)
     cund = cundall if final_cundall is None else final_cundall
     if minimize:
-        return rep0.then(_minimise_and_check(p, pressure, ctl, cund, max_steps))
+        return rep0.then(_minimise_and_check(p, pressure, ctl, cund, max_steps, gas=gas_stage))
     # The gas compacts under the paper's dynamics; the final damping only settles the jammed network.
     # Local damping from the start slows compaction about threefold (D, n = 1000, 1 kPa: 708 000 steps
     # to equilibrium with it throughout, 242 000 steps to the same Φ without it).

@@ -28,6 +28,7 @@ from beadpack.protocols.stages import (
     GAS_INERTIA,
     GAS_VELOCITY,
     QUASISTATIC_INERTIA,
+    GasStage,
     _minimise_and_check,
     equilibrate,
 )
@@ -270,7 +271,9 @@ def prepare(
         del p.meta["jammed_gas"]
         if final:  # A0: the frictionless finish that jam() would have run (enthalpy minimum, MD check)
             ctl = CellControl.isotropic(pressure, inertia=inertia)
-            _minimise_and_check(p, pressure, ctl, cundall, max_steps)
+            gas_law = p.law if gas_zeta is None else ContactLaw(mu=mu0, zeta=gas_zeta)
+            gas_stage = GasStage(CellControl.isotropic(pressure, inertia=gas_inertia), float(opts.gas_cundall), gas_law)
+            _minimise_and_check(p, pressure, ctl, cundall, max_steps, gas=gas_stage)
     else:
         p = compress_gas(n, pressure, seed=seed, mu=mu0, material=opts.material, diameter=opts.diameter,
                          phi0=opts.phi0, velocity=gas_velocity(gas_v, opts.material), inertia=gas_inertia,
@@ -304,14 +307,20 @@ def prepare(
 def warn_if_unfinished(p: Packing, what: str) -> bool:
     """Warn (RuntimeWarning) when the last stage of ``p.meta["stages"]`` did not meet its criteria; True if it did.
 
-    Seen: an A0 gas on which four rounds of the minimiser and its MD checks all fail (docs/protocols.md).
+    Seen: an A0 gas on which four rounds of the minimiser and its MD checks all fail (docs/protocols.md); the
+    finish now lets such a gas creep and starts again (:func:`~beadpack.protocols.stages.creep`), so a warning
+    means that the retries failed too.
     """
     stages = p.meta.get("stages") or []
     if not stages or stages[-1].get("converged", True):
         return True
     last = stages[-1]
-    warnings.warn(f"{what}: the state is not equilibrated: its last stage, {last['name']!r}, did not meet the "
-                  f"equilibrium criteria in {last['steps']} steps (p.meta['stages'])", RuntimeWarning, stacklevel=3)
+    warnings.warn(
+        f"{what}: the state is not equilibrated: its last stage, {last['name']!r}, did not meet the "
+        f"equilibrium criteria in {last['steps']} steps (p.meta['stages'])",
+        RuntimeWarning,
+        stacklevel=3,
+    )
     return False
 
 

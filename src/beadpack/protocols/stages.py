@@ -17,6 +17,7 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
 from beadpack.engine.cell import CellControl
+from beadpack.engine.contact_law import ContactLaw
 from beadpack.engine.dynamics import Simulation
 from beadpack.engine.equilibrium import EquilibriumCriteria
 from beadpack.engine.minimize import minimize_enthalpy
@@ -43,6 +44,11 @@ JAM_WINDOW = 10_000
 JAM_PHI_TOL = 5e-5
 #: default step budget of one equilibration stage
 MAX_STEPS = 2_000_000
+#: when the rounds of a frictionless finish all fail, the gas creeps this many more steps under its own stage-1
+#: settings and the finish starts again, at most :data:`CREEP_RETRIES` times (seen: an A0 gas at n = 4000 still
+#: rearranging when its stage 1 ended; docs/protocols.md)
+CREEP_STEPS = 300_000
+CREEP_RETRIES = 2
 #: seconds between two progress lines of a running stage
 PROGRESS_SECONDS = 5.0
 
@@ -152,14 +158,56 @@ def compress_until_jammed(
     return out
 
 
+@dataclass(frozen=True)
+class GasStage:
+    """How a gas's stage 1 ran, to continue it by: its cell control, its local damping and its contact law."""
+
+    control: CellControl
+    cundall: float
+    law: ContactLaw
+
+
+def creep(p: Packing, gas: GasStage, steps: int, *, name: str = "creep gas") -> StageReport:
+    """``steps`` more MD steps of stage 1 (in place) under ``gas``, whatever the criteria say: the time a gas that
+    is still rearranging needs.  The packing keeps its own law afterwards.  Its report is converged when the
+    equilibrium criteria hold at the end."""
+    law = p.law
+    p.law = gas.law
+    t0 = time.perf_counter()
+    try:
+        sim = Simulation(p, gas.control, cundall=gas.cundall)
+        r = sim.run(steps)
+        eq = sim.equilibrium()
+    finally:
+        p.law = law
+    rep = StageReport(name, r.steps, time.perf_counter() - t0, eq.ok, r.inertia_max, eq.to_dict())
+    _log_stage(p, rep)
+    return rep
+
+
 def _minimise_and_check(p: Packing, pressure: float, ctl: CellControl, cundall: float, max_steps: int,
-                        rounds: int = 4) -> StageReport:  # fmt: skip
+                        rounds: int = 4, gas: GasStage | None = None) -> StageReport:  # fmt: skip
     """Frictionless finish (in place): enthalpy minimum, then an MD check of at most 50 000 steps, repeated.
 
     A minimiser can stop at a point that MD then leaves along a soft, unstable direction, and
     MD alone creeps for millions of steps in such near-isostatic networks (seen: A0, n = 1000);
-    a failed check therefore minimises again from where MD left the packing.
+    a failed check therefore minimises again from where MD left the packing.  If every round fails and the
+    gas's stage 1 is given (``gas``), the gas was still rearranging: it :func:`creep` s
+    ``min(CREEP_STEPS, max_steps)`` more steps and the rounds start again, at most :data:`CREEP_RETRIES` times.
+    A finish that converges never creeps, so its state is the one it was without this fallback.
     """
+    rep = _finish_rounds(p, pressure, ctl, cundall, max_steps, rounds)
+    for _ in range(CREEP_RETRIES if gas is not None else 0):
+        if rep.converged:
+            break
+        rep = rep.then(creep(p, gas, min(CREEP_STEPS, max_steps)))
+        rep = rep.then(_finish_rounds(p, pressure, ctl, cundall, max_steps, rounds))
+    return rep
+
+
+def _finish_rounds(p: Packing, pressure: float, ctl: CellControl, cundall: float, max_steps: int,
+                   rounds: int) -> StageReport:  # fmt: skip
+    """The rounds of :func:`_minimise_and_check`: minimum, MD check, until a check passes or ``rounds`` are done."""
     rep = None
     for _ in range(rounds):
         t1 = time.perf_counter()
