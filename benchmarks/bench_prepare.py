@@ -39,8 +39,9 @@ TARGETS = {
 KEYS = ("phi", "z", "z_star", "x0", "x2", "H_per_dof", "Q6")
 
 
-#: the rounds of a frictionless finish (protocols.stages._minimise_and_check): a round that stops short is retried
-RETRIED = ("enthalpy minimisation", "equilibrate mu=0")
+#: the rounds of a frictionless finish (protocols.stages._minimise_and_check): a round that stops short is retried,
+#: after a creep of the gas when all rounds failed (its report says whether the criteria held when it stopped)
+RETRIED = ("enthalpy minimisation", "equilibrate mu=0", "creep gas")
 
 
 def _converged(stages: list[dict]) -> bool:
