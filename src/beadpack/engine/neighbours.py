@@ -25,6 +25,7 @@ import numpy as np
 
 from beadpack.core.errors import ParameterError
 from beadpack.engine.geometry import min_image
+from beadpack.engine.pair_kernel import chunk_bounds
 
 #: the most cells of the neighbour grid per grain (denser packings have about one cell per grain)
 MAX_CELLS_PER_GRAIN = 8
@@ -179,8 +180,6 @@ def traversal_order(h_prev: np.ndarray, nblock: int) -> np.ndarray:
     about 13 % faster than in key order, where a third of the pairs, at random, are not in
     contact.  The order is stored with the list, so a restart is exact.
     """
-    from beadpack.engine.pair_kernel import chunk_bounds
-
     m = h_prev.shape[0]
     b = chunk_bounds(m, nblock)
     parts = []
@@ -197,8 +196,6 @@ def fits_blocks(pair_i: np.ndarray, pair_j: np.ndarray, n: int, nblock: int) -> 
     first, so the first of two chunks gets most of the contacts and its thread does most of the work
     (a 4000-grain state saved by a one-thread run, 8903 against 3580 contacts; docs/model.md).
     """
-    from beadpack.engine.pair_kernel import chunk_bounds
-
     if nblock <= 1 or pair_i.shape[0] == 0:
         return True
     keys = pair_i.astype(np.int64) * n + pair_j

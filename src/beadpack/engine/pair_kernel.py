@@ -160,7 +160,7 @@ def _contact_law(b, ri, rj, mi, mj, dv, wi, wj, t, hp, e, law, dt):
     force, the overlap and the new tangential force.  Taking no arrays keeps reference counting out of
     the pair loop.
     """
-    dx, dy, dz, d2 = b
+    dx, dy, dz, _ = b
     dvx, dvy, dvz = dv
     wix, wiy, wiz = wi
     wjx, wjy, wjz = wj
@@ -257,7 +257,7 @@ def _frictionless_law(b, ri, rj, mi, mj, dv, e, law):
     (``(ω × n) · n = 0``), so the lever arms and the spin terms are left out.  The force is the full law's to
     round-off, not bit for bit (LLVM contracts the shorter expressions differently; tests/test_dynamics.py).
     """
-    dx, dy, dz, d2 = b
+    dx, dy, dz, _ = b
     dvx, dvy, dvz = dv
     ex, ey, ez = e
     e_tilde, alpha_t, mu, zeta = law

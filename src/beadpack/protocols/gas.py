@@ -230,10 +230,11 @@ def jam(
     law = p.law if not done_before else ContactLaw(mu=mu)  # a continued gas carries the gas's law
     if gas_zeta is not None:
         check_range("gas_zeta", gas_zeta, 0.0, math.inf)
-        p.law = ContactLaw(mu=mu, zeta=gas_zeta)
+    # how stage 1 runs: its control and law here, and for a failed finish to continue it
+    gas_stage = GasStage.isotropic(pressure, inertia, cundall, p.law, gas_zeta)
+    p.law = gas_stage.law
     loose = EquilibriumCriteria().scaled(pre_factor)
-    gas_ctl = CellControl.isotropic(pressure, inertia=inertia)
-    gas_stage = GasStage(gas_ctl, float(cundall), p.law)  # how stage 1 runs, for a failed finish to continue it
+    gas_ctl = gas_stage.control
     if gas_finish == "minimise":
         rep0 = compress_until_jammed(p, gas_ctl, name=f"compress gas mu={mu}", cundall=cundall, max_steps=max_steps,
                                      snapshot=snapshot, done_before=done_before)  # fmt: skip

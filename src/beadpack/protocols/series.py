@@ -271,8 +271,7 @@ def prepare(
         del p.meta["jammed_gas"]
         if final:  # A0: the frictionless finish that jam() would have run (enthalpy minimum, MD check)
             ctl = CellControl.isotropic(pressure, inertia=inertia)
-            gas_law = p.law if gas_zeta is None else ContactLaw(mu=mu0, zeta=gas_zeta)
-            gas_stage = GasStage(CellControl.isotropic(pressure, inertia=gas_inertia), float(opts.gas_cundall), gas_law)
+            gas_stage = GasStage.isotropic(pressure, gas_inertia, opts.gas_cundall, p.law, gas_zeta)
             _minimise_and_check(p, pressure, ctl, cundall, max_steps, gas=gas_stage)
     else:
         p = compress_gas(n, pressure, seed=seed, mu=mu0, material=opts.material, diameter=opts.diameter,

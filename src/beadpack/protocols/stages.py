@@ -166,6 +166,14 @@ class GasStage:
     cundall: float
     law: ContactLaw
 
+    @classmethod
+    def isotropic(cls, pressure: float, inertia: float, cundall: float, law: ContactLaw,
+                  zeta: float | None = None) -> GasStage:  # fmt: skip
+        """Stage 1 of a gas under isotropic ``pressure`` at inertia number ``inertia``, with local damping
+        ``cundall`` and the contact law ``law``, its normal damping replaced by ``zeta`` where given."""
+        return cls(CellControl.isotropic(pressure, inertia=inertia), float(cundall),
+                   law if zeta is None else ContactLaw(mu=law.mu, zeta=zeta))  # fmt: skip
+
 
 def creep(p: Packing, gas: GasStage, steps: int, *, name: str = "creep gas") -> StageReport:
     """``steps`` more MD steps of stage 1 (in place) under ``gas``, whatever the criteria say: the time a gas that
